@@ -1,0 +1,19 @@
+//! `maple bench ...`: speed measurements that print tables (and `--json`).
+
+use clap::Subcommand;
+use std::process::ExitCode;
+
+#[derive(Subcommand)]
+pub enum BenchCommand {
+    /// Env steps per second through the ABI vs direct, 1 and 2 threads.
+    Envs(crate::bench_envs::BenchEnvsArgs),
+    /// Optimizer time per 1,000 samples on sphere/ackley.
+    Optimizers(crate::bench_optimizers::BenchOptimizersArgs),
+}
+
+pub fn run(c: BenchCommand) -> anyhow::Result<ExitCode> {
+    match c {
+        BenchCommand::Envs(a) => crate::bench_envs::run(a),
+        BenchCommand::Optimizers(a) => crate::bench_optimizers::run(a),
+    }
+}

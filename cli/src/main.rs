@@ -1,0 +1,54 @@
+//! `maple`: parse → run → exit code. Errors are printed once, as a chain.
+
+use clap::{Parser, Subcommand};
+use std::process::ExitCode;
+
+mod bench;
+mod bench_envs;
+mod bench_optimizers;
+mod envs;
+mod plugins;
+mod reuse;
+mod train;
+
+/// maple: reusable policies over a distribution of RL tasks (MAPLE, shallow trails).
+#[derive(Parser)]
+#[command(name = "maple", version, about, propagate_version = true)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// List and check environment plugins.
+    #[command(subcommand)]
+    Envs(envs::EnvsCommand),
+    /// Train policies (single-task, MAPLE-P/R or a baseline) into a run folder.
+    Train(train::TrainArgs),
+    /// Reuse a trained meta-policy on unseen tasks.
+    Reuse(reuse::ReuseArgs),
+    /// Measure speed: envs, optimizers.
+    #[command(subcommand)]
+    Bench(bench::BenchCommand),
+}
+
+fn main() -> ExitCode {
+    let cli = Cli::parse();
+    let result = match cli.command {
+        Command::Envs(c) => envs::run(c),
+        Command::Train(a) => train::run(a),
+        Command::Reuse(a) => reuse::run(a),
+        Command::Bench(c) => bench::run(c),
+    };
+    match result {
+        Ok(code) => code,
+        Err(e) => {
+            eprintln!("error: {e}");
+            for cause in e.chain().skip(1) {
+                eprintln!("  caused by: {cause}");
+            }
+            ExitCode::FAILURE
+        }
+    }
+}

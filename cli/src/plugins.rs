@@ -1,0 +1,1 @@
+//! `--plugin PATH` handling (being written).

@@ -1,0 +1,494 @@
+//! Writing a plugin in Rust: implement [`Plugin`] and invoke [`export_plugin!`].
+//!
+//! The generated `extern "C"` functions wrap every call in `catch_unwind`, so a
+//! panic inside the plugin becomes `MAPLE_ERR_INTERNAL` with the panic message,
+//! never an abort of the host. Rust trait objects stay inside the plugin: only
+//! the C types of the crate root cross the boundary.
+
+use crate::*;
+use std::ffi::{CStr, CString, c_char};
+use std::panic::{AssertUnwindSafe, catch_unwind};
+use std::sync::OnceLock;
+
+/// A task parameter as a Rust plugin declares it.
+#[derive(Debug, Clone)]
+pub struct TaskParamDef {
+    pub name: String,
+    pub low: f64,
+    pub high: f64,
+    pub default_value: f64,
+}
+
+/// An env as a Rust plugin declares it; turned into a [`MapleEnvDesc`] once.
+#[derive(Debug, Clone)]
+pub struct EnvDef {
+    pub id: String,
+    pub description: String,
+    pub obs_dim: usize,
+    pub act_low: Vec<f64>,
+    pub act_high: Vec<f64>,
+    pub task_params: Vec<TaskParamDef>,
+    pub reward_terms: Vec<String>,
+    pub max_episode_steps: u32,
+}
+
+/// What one step produced (the observation and reward terms are written into buffers).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct StepOut {
+    pub reward: f64,
+    pub terminated: bool,
+    pub truncated: bool,
+}
+
+/// An error a plugin reports: its code and message.
+#[derive(Debug, Clone, PartialEq)]
+pub struct PluginError {
+    pub code: i32,
+    pub message: String,
+}
+
+impl PluginError {
+    /// `MAPLE_ERR_INVALID_ARGUMENT` with a message.
+    pub fn invalid(message: impl Into<String>) -> Self {
+        Self {
+            code: MAPLE_ERR_INVALID_ARGUMENT,
+            message: message.into(),
+        }
+    }
+    /// `MAPLE_ERR_SIMULATION` with a message.
+    pub fn simulation(message: impl Into<String>) -> Self {
+        Self {
+            code: MAPLE_ERR_SIMULATION,
+            message: message.into(),
+        }
+    }
+}
+
+/// One env instance inside a Rust plugin. Buffers have the declared sizes.
+pub trait PluginEnv: Send {
+    /// Start an episode from `seed`; write the first observation.
+    fn reset(&mut self, seed: u64, obs: &mut [f64]) -> Result<(), PluginError>;
+    /// Apply `action` (already inside the bounds); write observation and reward terms.
+    fn step(
+        &mut self,
+        action: &[f64],
+        obs: &mut [f64],
+        reward_terms: &mut [f64],
+    ) -> Result<StepOut, PluginError>;
+}
+
+/// A Rust plugin: its name, its envs, and how to create an instance.
+pub trait Plugin: 'static {
+    /// Plugin name shown by `maple envs list`.
+    const NAME: &'static str;
+    /// Plugin version.
+    const VERSION: &'static str;
+    /// The envs offered, in index order. Called once.
+    fn envs() -> Vec<EnvDef>;
+    /// Create an instance of env `index`; `task_params` has the declared length
+    /// (checked by the generated wrapper), `options` is the plugin-defined string.
+    fn create(
+        index: usize,
+        task_params: &[f64],
+        options: Option<&str>,
+    ) -> Result<Box<dyn PluginEnv>, PluginError>;
+}
+
+/// Owned storage behind the static table of a Rust plugin.
+pub struct Tables {
+    plugin: MapleEnvPlugin,
+    defs: Vec<EnvDef>,
+    _descs: Vec<MapleEnvDesc>,
+    _strings: Vec<CString>,
+    _params: Vec<Vec<MapleTaskParam>>,
+    _term_ptrs: Vec<Vec<*const c_char>>,
+}
+
+// SAFETY: immutable after construction; the raw pointers point into the owned
+// vectors, which are never mutated or moved (the Tables value lives in a static).
+unsafe impl Sync for Tables {}
+unsafe impl Send for Tables {}
+
+/// An instance: the boxed env plus the last error and buffer sizes.
+struct Instance {
+    env: Box<dyn PluginEnv>,
+    last_error: String,
+    obs_dim: usize,
+    act_dim: usize,
+    n_terms: usize,
+}
+
+fn cstring(s: &str) -> CString {
+    // Interior NULs cannot be represented; replace them rather than fail.
+    CString::new(s.replace('\0', " ")).expect("NULs were replaced")
+}
+
+/// Build the static tables for plugin `P` (called once by the generated entry).
+pub fn build_tables<P: Plugin>(
+    create: CreateFn,
+    reset: ResetFn,
+    step: StepFn,
+    destroy: DestroyFn,
+    last_error: LastErrorFn,
+) -> Tables {
+    let defs = P::envs();
+    let mut strings = Vec::new();
+    let mut params = Vec::new();
+    let mut term_ptrs = Vec::new();
+    let mut descs = Vec::new();
+    let mut keep = |s: &str, strings: &mut Vec<CString>| {
+        let c = cstring(s);
+        let p = c.as_ptr();
+        strings.push(c);
+        p
+    };
+    for d in &defs {
+        let id = keep(&d.id, &mut strings);
+        let description = keep(&d.description, &mut strings);
+        let ps: Vec<MapleTaskParam> = d
+            .task_params
+            .iter()
+            .map(|t| MapleTaskParam {
+                name: keep(&t.name, &mut strings),
+                low: t.low,
+                high: t.high,
+                default_value: t.default_value,
+            })
+            .collect();
+        let ts: Vec<*const c_char> = d
+            .reward_terms
+            .iter()
+            .map(|t| keep(t, &mut strings))
+            .collect();
+        descs.push(MapleEnvDesc {
+            struct_size: size_of::<MapleEnvDesc>() as u32,
+            obs_dim: d.obs_dim as u32,
+            act_dim: d.act_low.len() as u32,
+            n_task_params: ps.len() as u32,
+            n_reward_terms: ts.len() as u32,
+            max_episode_steps: d.max_episode_steps,
+            id,
+            description,
+            act_low: d.act_low.as_ptr(),
+            act_high: d.act_high.as_ptr(),
+            task_params: if ps.is_empty() {
+                std::ptr::null()
+            } else {
+                ps.as_ptr()
+            },
+            reward_terms: if ts.is_empty() {
+                std::ptr::null()
+            } else {
+                ts.as_ptr()
+            },
+        });
+        params.push(ps);
+        term_ptrs.push(ts);
+    }
+    let name = keep(P::NAME, &mut strings);
+    let version = keep(P::VERSION, &mut strings);
+    let plugin = MapleEnvPlugin {
+        abi_major: ABI_MAJOR,
+        abi_minor: ABI_MINOR,
+        table_size: size_of::<MapleEnvPlugin>() as u32,
+        env_desc_size: size_of::<MapleEnvDesc>() as u32,
+        task_param_size: size_of::<MapleTaskParam>() as u32,
+        n_envs: descs.len() as u32,
+        name,
+        version,
+        envs: descs.as_ptr(),
+        create: Some(create),
+        reset: Some(reset),
+        step: Some(step),
+        destroy: Some(destroy),
+        last_error: Some(last_error),
+    };
+    Tables {
+        plugin,
+        defs,
+        _descs: descs,
+        _strings: strings,
+        _params: params,
+        _term_ptrs: term_ptrs,
+    }
+}
+
+impl Tables {
+    /// The C table.
+    pub fn plugin(&self) -> *const MapleEnvPlugin {
+        &self.plugin
+    }
+}
+
+fn panic_message(p: Box<dyn std::any::Any + Send>) -> String {
+    if let Some(s) = p.downcast_ref::<&str>() {
+        format!("plugin panicked: {s}")
+    } else if let Some(s) = p.downcast_ref::<String>() {
+        format!("plugin panicked: {s}")
+    } else {
+        "plugin panicked".to_string()
+    }
+}
+
+fn write_message(msg: &str, buf: *mut c_char, len: usize) -> usize {
+    if !buf.is_null() && len > 0 {
+        let bytes = msg.as_bytes();
+        let n = bytes.len().min(len - 1);
+        // SAFETY: the host guarantees `buf` holds `len` bytes; we write n + 1 <= len.
+        unsafe {
+            std::ptr::copy_nonoverlapping(bytes.as_ptr(), buf.cast::<u8>(), n);
+            *buf.add(n) = 0;
+        }
+    }
+    msg.len()
+}
+
+/// Body of the generated `create`.
+///
+/// # Safety
+/// Pointers as documented for `create` in `maple_env.h`.
+pub unsafe fn create_impl<P: Plugin>(
+    tables: &Tables,
+    env_index: u32,
+    task_params: *const f64,
+    n_task_params: u32,
+    options: *const c_char,
+    out: *mut *mut MapleEnv,
+    err: *mut c_char,
+    err_len: usize,
+) -> i32 {
+    let result = catch_unwind(AssertUnwindSafe(|| -> Result<Box<Instance>, PluginError> {
+        let def = tables
+            .defs
+            .get(env_index as usize)
+            .ok_or_else(|| PluginError::invalid(format!("no env with index {env_index}")))?;
+        if n_task_params as usize != def.task_params.len() {
+            return Err(PluginError::invalid(format!(
+                "{} takes {} task parameters, got {}",
+                def.id,
+                def.task_params.len(),
+                n_task_params
+            )));
+        }
+        let params: &[f64] = if n_task_params == 0 {
+            &[]
+        } else {
+            // SAFETY: the host passes n_task_params readable values.
+            unsafe { std::slice::from_raw_parts(task_params, n_task_params as usize) }
+        };
+        let options = if options.is_null() {
+            None
+        } else {
+            // SAFETY: the host passes a NUL-terminated string.
+            let s = unsafe { CStr::from_ptr(options) };
+            Some(
+                s.to_str()
+                    .map_err(|_| PluginError::invalid("options are not UTF-8"))?,
+            )
+        };
+        let env = P::create(env_index as usize, params, options)?;
+        Ok(Box::new(Instance {
+            env,
+            last_error: String::new(),
+            obs_dim: def.obs_dim,
+            act_dim: def.act_low.len(),
+            n_terms: def.reward_terms.len(),
+        }))
+    }));
+    match result {
+        Ok(Ok(inst)) => {
+            // SAFETY: the host passes a writable out pointer.
+            unsafe { *out = Box::into_raw(inst).cast::<MapleEnv>() };
+            MAPLE_OK
+        }
+        Ok(Err(e)) => {
+            write_message(&e.message, err, err_len);
+            e.code
+        }
+        Err(p) => {
+            write_message(&panic_message(p), err, err_len);
+            MAPLE_ERR_INTERNAL
+        }
+    }
+}
+
+fn record(inst: &mut Instance, r: std::thread::Result<Result<(), PluginError>>) -> i32 {
+    match r {
+        Ok(Ok(())) => MAPLE_OK,
+        Ok(Err(e)) => {
+            inst.last_error = e.message;
+            e.code
+        }
+        Err(p) => {
+            inst.last_error = panic_message(p);
+            MAPLE_ERR_INTERNAL
+        }
+    }
+}
+
+/// Body of the generated `reset`.
+///
+/// # Safety
+/// `env` from `create`; `obs` holds obs_dim values.
+pub unsafe fn reset_impl(env: *mut MapleEnv, seed: u64, obs: *mut f64) -> i32 {
+    // SAFETY: `env` was produced by create_impl and is used by one thread at a time.
+    let inst = unsafe { &mut *env.cast::<Instance>() };
+    // SAFETY: the host passes obs_dim writable values.
+    let obs = unsafe { std::slice::from_raw_parts_mut(obs, inst.obs_dim) };
+    let r = catch_unwind(AssertUnwindSafe(|| inst.env.reset(seed, obs)));
+    record(inst, r)
+}
+
+/// Body of the generated `step`.
+///
+/// # Safety
+/// `env` from `create`; buffers with the declared sizes.
+pub unsafe fn step_impl(
+    env: *mut MapleEnv,
+    action: *const f64,
+    obs: *mut f64,
+    reward: *mut f64,
+    reward_terms: *mut f64,
+    flags: *mut u32,
+) -> i32 {
+    // SAFETY: `env` was produced by create_impl and is used by one thread at a time.
+    let inst = unsafe { &mut *env.cast::<Instance>() };
+    // SAFETY: the host passes buffers of the declared sizes.
+    let (action, obs) = unsafe {
+        (
+            std::slice::from_raw_parts(action, inst.act_dim),
+            std::slice::from_raw_parts_mut(obs, inst.obs_dim),
+        )
+    };
+    let terms: &mut [f64] = if inst.n_terms == 0 || reward_terms.is_null() {
+        &mut []
+    } else {
+        // SAFETY: n_reward_terms writable values.
+        unsafe { std::slice::from_raw_parts_mut(reward_terms, inst.n_terms) }
+    };
+    let r = catch_unwind(AssertUnwindSafe(|| {
+        inst.env.step(action, obs, terms).map(|s| {
+            // SAFETY: writable outputs from the host.
+            unsafe {
+                *reward = s.reward;
+                *flags = u32::from(s.terminated) * MAPLE_STEP_TERMINATED
+                    | u32::from(s.truncated) * MAPLE_STEP_TRUNCATED;
+            }
+        })
+    }));
+    record(inst, r)
+}
+
+/// Body of the generated `destroy`.
+///
+/// # Safety
+/// `env` from `create`, not used afterwards.
+pub unsafe fn destroy_impl(env: *mut MapleEnv) {
+    if env.is_null() {
+        return;
+    }
+    // SAFETY: ownership returns from the host; dropping may panic in user code, which we contain.
+    let inst = unsafe { Box::from_raw(env.cast::<Instance>()) };
+    let _ = catch_unwind(AssertUnwindSafe(move || drop(inst)));
+}
+
+/// Body of the generated `last_error`.
+///
+/// # Safety
+/// `env` from `create`; `buf` holds `len` bytes.
+pub unsafe fn last_error_impl(env: *const MapleEnv, buf: *mut c_char, len: usize) -> usize {
+    if env.is_null() {
+        return write_message("", buf, len);
+    }
+    // SAFETY: `env` was produced by create_impl.
+    let inst = unsafe { &*env.cast::<Instance>() };
+    write_message(&inst.last_error, buf, len)
+}
+
+/// Storage for the tables of a plugin (one per cdylib).
+pub type TableCell = OnceLock<Tables>;
+
+/// Export a type implementing [`export::Plugin`](crate::export::Plugin) as a maple env plugin:
+/// generates the `maple_env_entry` symbol and the C functions of the table.
+#[macro_export]
+macro_rules! export_plugin {
+    ($plugin:ty) => {
+        static __MAPLE_TABLES: $crate::export::TableCell = $crate::export::TableCell::new();
+
+        fn __maple_tables() -> &'static $crate::export::Tables {
+            __MAPLE_TABLES.get_or_init(|| {
+                $crate::export::build_tables::<$plugin>(
+                    __maple_create,
+                    __maple_reset,
+                    __maple_step,
+                    __maple_destroy,
+                    __maple_last_error,
+                )
+            })
+        }
+
+        unsafe extern "C" fn __maple_create(
+            env_index: u32,
+            task_params: *const f64,
+            n_task_params: u32,
+            options: *const ::std::ffi::c_char,
+            out: *mut *mut $crate::MapleEnv,
+            err: *mut ::std::ffi::c_char,
+            err_len: usize,
+        ) -> i32 {
+            // SAFETY: forwarded from the host under the header's contract.
+            unsafe {
+                $crate::export::create_impl::<$plugin>(
+                    __maple_tables(),
+                    env_index,
+                    task_params,
+                    n_task_params,
+                    options,
+                    out,
+                    err,
+                    err_len,
+                )
+            }
+        }
+        unsafe extern "C" fn __maple_reset(
+            env: *mut $crate::MapleEnv,
+            seed: u64,
+            obs: *mut f64,
+        ) -> i32 {
+            // SAFETY: forwarded from the host under the header's contract.
+            unsafe { $crate::export::reset_impl(env, seed, obs) }
+        }
+        unsafe extern "C" fn __maple_step(
+            env: *mut $crate::MapleEnv,
+            action: *const f64,
+            obs: *mut f64,
+            reward: *mut f64,
+            reward_terms: *mut f64,
+            flags: *mut u32,
+        ) -> i32 {
+            // SAFETY: forwarded from the host under the header's contract.
+            unsafe { $crate::export::step_impl(env, action, obs, reward, reward_terms, flags) }
+        }
+        unsafe extern "C" fn __maple_destroy(env: *mut $crate::MapleEnv) {
+            // SAFETY: forwarded from the host under the header's contract.
+            unsafe { $crate::export::destroy_impl(env) }
+        }
+        unsafe extern "C" fn __maple_last_error(
+            env: *const $crate::MapleEnv,
+            buf: *mut ::std::ffi::c_char,
+            len: usize,
+        ) -> usize {
+            // SAFETY: forwarded from the host under the header's contract.
+            unsafe { $crate::export::last_error_impl(env, buf, len) }
+        }
+
+        /// The entry symbol of this maple env plugin.
+        #[unsafe(no_mangle)]
+        pub extern "C" fn maple_env_entry() -> *const $crate::MapleEnvPlugin {
+            match ::std::panic::catch_unwind(|| __maple_tables().plugin()) {
+                Ok(p) => p,
+                Err(_) => ::std::ptr::null(),
+            }
+        }
+    };
+}

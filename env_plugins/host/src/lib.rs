@@ -1,0 +1,1 @@
+//! maple-env-host (work in progress).

@@ -1,0 +1,1 @@
+//! maple-env-mujoco (work in progress).

@@ -1,0 +1,1 @@
+//! maple-env-toy (work in progress).

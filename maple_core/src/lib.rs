@@ -1,0 +1,11 @@
+//! maple-core: MAPLE (meta-policy learning via shallow trails), env-agnostic.
+//!
+//! This crate holds the method and knows nothing about FFI or MuJoCo: envs come
+//! in through the [`env::Env`] trait, policy search through [`search::Optimizer`].
+#![forbid(unsafe_code)]
+
+pub mod ddcrp;
+pub mod env;
+pub mod forest;
+pub mod kmeans;
+pub mod seed;

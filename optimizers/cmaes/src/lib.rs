@@ -1,0 +1,1 @@
+//! maple-cmaes (work in progress).

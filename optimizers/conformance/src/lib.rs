@@ -1,0 +1,1 @@
+//! maple-optimizer-conformance (work in progress).

@@ -1,0 +1,1 @@
+//! maple-racos (work in progress).

@@ -1,0 +1,1 @@
+//! maple-trpo (work in progress).

@@ -1,0 +1,1 @@
+//! maple-tests (work in progress).
