@@ -1,0 +1,292 @@
+//! Episodes and batches of episodes, run in parallel and seeded.
+//!
+//! Every episode gets its seed from the caller (derived by label and index),
+//! env instances are pooled per task and fully reset by the seed, and results
+//! are collected in index order: the outcome is bit-identical whatever the
+//! number of rayon threads.
+
+use crate::env::{Env, EnvError, EnvFactory};
+use crate::policy::{ObsNormalizer, Policy, RunningStats};
+use crate::seed::{self};
+use rand_distr::{Distribution, StandardNormal};
+use serde::{Deserialize, Serialize};
+use std::sync::{Arc, Mutex};
+
+/// One task: its parameters τ and the feature vector joined to the policy input.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Task {
+    pub params: Vec<f64>,
+    /// Task feature (empty = none): normalised τ for MAPLE-P, the reward vector for MAPLE-R.
+    pub feature: Vec<f64>,
+}
+
+/// Tasks of one env, with a pool of env instances per task (instances are
+/// reset by seed, so reusing them changes nothing but the cost).
+pub struct TaskSet {
+    factory: Arc<dyn EnvFactory>,
+    tasks: Vec<Task>,
+    pools: Vec<Mutex<Vec<Box<dyn Env>>>>,
+}
+
+impl TaskSet {
+    /// Tasks over `factory`'s env.
+    pub fn new(factory: Arc<dyn EnvFactory>, tasks: Vec<Task>) -> Self {
+        let pools = tasks.iter().map(|_| Mutex::new(Vec::new())).collect();
+        Self {
+            factory,
+            tasks,
+            pools,
+        }
+    }
+
+    /// The env factory.
+    pub fn factory(&self) -> &Arc<dyn EnvFactory> {
+        &self.factory
+    }
+
+    /// The tasks, in order.
+    pub fn tasks(&self) -> &[Task] {
+        &self.tasks
+    }
+
+    /// Number of tasks.
+    pub fn len(&self) -> usize {
+        self.tasks.len()
+    }
+
+    /// True when there are no tasks.
+    pub fn is_empty(&self) -> bool {
+        self.tasks.is_empty()
+    }
+
+    /// Run `f` with an env instance of task `i` (from the pool, or new).
+    pub fn with_env<R>(
+        &self,
+        i: usize,
+        f: impl FnOnce(&mut dyn Env) -> Result<R, EnvError>,
+    ) -> Result<R, EnvError> {
+        // A poisoned pool only means another episode panicked; the envs in it are still whole.
+        let pooled = self.pools[i]
+            .lock()
+            .unwrap_or_else(|p| p.into_inner())
+            .pop();
+        let mut env = match pooled {
+            Some(e) => e,
+            None => self.factory.make(&self.tasks[i].params)?,
+        };
+        let r = f(env.as_mut());
+        if r.is_ok() {
+            self.pools[i]
+                .lock()
+                .unwrap_or_else(|p| p.into_inner())
+                .push(env);
+        }
+        r
+    }
+}
+
+/// How actions are chosen.
+#[derive(Debug, Clone, Copy)]
+pub enum Actions<'a> {
+    /// The policy's mean action (evaluation, derivative-free search).
+    Deterministic,
+    /// `mean + exp(log_std) ⊙ ε`, ε ~ N(0, I) from the episode seed (TRPO).
+    Gaussian { log_std: &'a [f64] },
+}
+
+/// What an episode returned.
+#[derive(Debug, Clone, PartialEq)]
+pub struct EpisodeOutcome {
+    /// Undiscounted return.
+    pub ret: f64,
+    pub steps: u64,
+    pub terminated: bool,
+    /// Statistics of the raw observations visited (for the normaliser).
+    pub stats: Option<RunningStats>,
+}
+
+/// A recorded episode for gradient methods. Inputs are normalised and joined with the feature.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct Episode {
+    /// Index of the task in its task set.
+    pub task: usize,
+    /// `steps × input_dim`, row-major: the input the policy saw at each step.
+    pub inputs: Vec<f64>,
+    /// `steps × act_dim`: the actions sampled (before the env clipped them).
+    pub actions: Vec<f64>,
+    pub rewards: Vec<f64>,
+    /// The episode ended in a terminal state (no bootstrap).
+    pub terminated: bool,
+    /// The input after the last step (for bootstrapping a truncated episode).
+    pub final_input: Vec<f64>,
+}
+
+impl Episode {
+    /// Number of steps.
+    pub fn len(&self) -> usize {
+        self.rewards.len()
+    }
+    /// True for an episode without steps.
+    pub fn is_empty(&self) -> bool {
+        self.rewards.is_empty()
+    }
+}
+
+/// Episodes sampled in one iteration.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct Batch {
+    pub input_dim: usize,
+    pub act_dim: usize,
+    pub episodes: Vec<Episode>,
+}
+
+impl Batch {
+    /// Total steps.
+    pub fn steps(&self) -> usize {
+        self.episodes.iter().map(Episode::len).sum()
+    }
+    /// Mean undiscounted return of the episodes.
+    pub fn mean_return(&self) -> f64 {
+        let n = self.episodes.len().max(1) as f64;
+        self.episodes
+            .iter()
+            .map(|e| e.rewards.iter().sum::<f64>())
+            .sum::<f64>()
+            / n
+    }
+}
+
+/// Everything an episode needs besides the env.
+#[derive(Debug, Clone, Copy)]
+pub struct EpisodeSpec<'a> {
+    pub policy: &'a Policy,
+    pub params: &'a [f64],
+    pub normalizer: &'a ObsNormalizer,
+    pub feature: &'a [f64],
+    pub seed: u64,
+    pub actions: Actions<'a>,
+    /// Gather raw-observation statistics for the normaliser.
+    pub collect_stats: bool,
+}
+
+/// Run one episode to termination or truncation.
+///
+/// The env's step limit is enforced here as well as in the host, so that an
+/// in-process env without a time limit still ends.
+pub fn run_episode(
+    env: &mut dyn Env,
+    spec: EpisodeSpec<'_>,
+    mut record: Option<&mut Episode>,
+) -> Result<EpisodeOutcome, EnvError> {
+    let policy = spec.policy;
+    let (obs_dim, act_dim) = (policy.obs_dim, policy.act_dim);
+    let env_spec = env.spec();
+    if env_spec.obs_dim != obs_dim || env_spec.act_dim != act_dim {
+        return Err(EnvError::InvalidArgument(format!(
+            "policy is for obs {obs_dim} / act {act_dim}, env {} has obs {} / act {}",
+            env_spec.id, env_spec.obs_dim, env_spec.act_dim
+        )));
+    }
+    if spec.feature.len() != policy.feature_dim {
+        return Err(EnvError::InvalidArgument(format!(
+            "task feature has {} values, policy expects {}",
+            spec.feature.len(),
+            policy.feature_dim
+        )));
+    }
+    let max_steps = u64::from(env_spec.max_episode_steps);
+    let mut obs = vec![0.0; obs_dim];
+    let mut input = vec![0.0; policy.input_dim()];
+    input[obs_dim..].copy_from_slice(spec.feature);
+    let mut action = vec![0.0; act_dim];
+    let mut state = policy.new_state();
+    let mut stats = spec.collect_stats.then(|| RunningStats::new(obs_dim));
+    let mut noise_rng = seed::rng(spec.seed, "action-noise", 0);
+    env.reset(spec.seed, &mut obs)?;
+    let (mut ret, mut steps, mut terminated) = (0.0, 0u64, false);
+    loop {
+        if let Some(s) = stats.as_mut() {
+            s.push(&obs);
+        }
+        spec.normalizer.apply(&obs, &mut input[..obs_dim]);
+        policy.act(spec.params, &input, &mut state, &mut action);
+        if let Actions::Gaussian { log_std } = spec.actions {
+            for (a, ls) in action.iter_mut().zip(log_std) {
+                let z: f64 = StandardNormal.sample(&mut noise_rng);
+                *a += ls.exp() * z;
+            }
+        }
+        if let Some(r) = record.as_deref_mut() {
+            r.inputs.extend_from_slice(&input);
+            r.actions.extend_from_slice(&action);
+        }
+        let step = env.step(&action, &mut obs, &mut [])?;
+        ret += step.reward;
+        steps += 1;
+        if let Some(r) = record.as_deref_mut() {
+            r.rewards.push(step.reward);
+        }
+        if step.terminated {
+            terminated = true;
+            break;
+        }
+        if step.truncated || steps >= max_steps {
+            break;
+        }
+    }
+    if let Some(r) = record {
+        r.terminated = terminated;
+        spec.normalizer.apply(&obs, &mut input[..obs_dim]);
+        r.final_input = input;
+    }
+    Ok(EpisodeOutcome {
+        ret,
+        steps,
+        terminated,
+        stats,
+    })
+}
+
+/// Deterministic returns of one policy on every task of `tasks`, `episodes`
+/// each, seeds `(seed, "eval", task · episodes + e)`; the mean per task.
+/// Runs in parallel over (task, episode). Returns the per-task means and the
+/// number of env steps taken.
+pub fn evaluate_on_tasks(
+    tasks: &TaskSet,
+    policy: &Policy,
+    params: &[f64],
+    normalizer: &ObsNormalizer,
+    features: &[Vec<f64>],
+    episodes: usize,
+    seed: u64,
+) -> Result<(Vec<f64>, u64), EnvError> {
+    use rayon::prelude::*;
+    let n = tasks.len() * episodes;
+    let outs: Vec<EpisodeOutcome> = (0..n)
+        .into_par_iter()
+        .map(|k| {
+            let j = k / episodes;
+            tasks.with_env(j, |env| {
+                run_episode(
+                    env,
+                    EpisodeSpec {
+                        policy,
+                        params,
+                        normalizer,
+                        feature: &features[j],
+                        seed: seed::derive(seed, "eval", k as u64),
+                        actions: Actions::Deterministic,
+                        collect_stats: false,
+                    },
+                    None,
+                )
+            })
+        })
+        .collect::<Result<_, _>>()?;
+    let steps = outs.iter().map(|o| o.steps).sum();
+    let means = outs
+        .chunks(episodes)
+        .map(|c| c.iter().map(|o| o.ret).sum::<f64>() / episodes as f64)
+        .collect();
+    Ok((means, steps))
+}

@@ -1,0 +1,150 @@
+//! Policy search behind one trait, in the shape of argmin's core.
+//!
+//! - A [`Problem`] offers capabilities: a black-box [`Objective`] (for CMA-ES,
+//!   RACOS) and/or a [`TrajectorySource`] (for TRPO).
+//! - An [`Optimizer`] implements one iteration, [`Optimizer::next_iter`]; it never
+//!   writes its own loop.
+//! - The [`Executor`] owns the loop: budgets, termination, counting and observers.
+//!
+//! Convention: objectives are **minimised** (argmin/ZOOpt style). RL problems
+//! report the cost `-mean return`.
+
+mod executor;
+pub mod functions;
+
+pub use executor::{Budget, Executor, IterRecord, Observer, RunResult, StopReason};
+
+use crate::rollout::Batch;
+use crate::policy::Policy;
+use serde::{Deserialize, Serialize};
+use thiserror::Error;
+
+/// Why a search failed or stopped early.
+#[derive(Debug, Error)]
+pub enum SearchError {
+    /// The problem lacks the capability this optimizer needs.
+    #[error("optimizer `{optimizer}` needs {needs}, which this problem does not offer")]
+    MissingCapability {
+        optimizer: &'static str,
+        needs: &'static str,
+    },
+    /// The evaluation budget would be exceeded by the requested batch; nothing was evaluated.
+    #[error("evaluation budget exhausted")]
+    BudgetExhausted,
+    /// An env failed during a rollout.
+    #[error("rollout failed: {0}")]
+    Env(#[from] crate::env::EnvError),
+    /// An objective returned a non-finite value.
+    #[error("objective returned a non-finite value ({0}) for candidate {1}")]
+    NonFinite(f64, usize),
+    /// Invalid optimizer settings (validated once, at construction).
+    #[error("invalid setting for {optimizer}: {message}")]
+    Config {
+        optimizer: &'static str,
+        message: String,
+    },
+    /// The optimizer cannot save or restore its state.
+    #[error("optimizer state: {0}")]
+    State(String),
+    /// Anything else an optimizer reports.
+    #[error("{0}")]
+    Other(String),
+}
+
+/// Evaluation counters, kept in one place (the problem) so comparisons are fair.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+pub struct Counts {
+    /// Objective evaluations (candidates scored).
+    pub evaluations: u64,
+    /// Complete episodes run.
+    pub episodes: u64,
+    /// Env steps taken.
+    pub env_steps: u64,
+}
+
+/// A black-box objective: a batch of candidates in, one cost each out (lower is better).
+///
+/// Implementations evaluate the batch in parallel and must return the same
+/// costs for the same batch whatever the thread count.
+pub trait Objective {
+    /// Dimension of a candidate.
+    fn dim(&self) -> usize;
+    /// The search box, for methods that need one (RACOS). Same length as `dim`.
+    fn bounds(&self) -> (Vec<f64>, Vec<f64>);
+    /// Where a local method starts (CMA-ES mean, TRPO initial weights).
+    fn initial_point(&self) -> Vec<f64>;
+    /// A step-size hint for CMA-ES (initial σ in parameter units).
+    fn initial_step(&self) -> f64 {
+        let (lo, hi) = self.bounds();
+        0.3 * lo.iter().zip(&hi).map(|(l, h)| h - l).sum::<f64>() / lo.len().max(1) as f64
+    }
+    /// Costs of every candidate, in order.
+    fn evaluate(&mut self, candidates: &[Vec<f64>]) -> Result<Vec<f64>, SearchError>;
+}
+
+/// Sampled trajectories for gradient methods (TRPO).
+pub trait TrajectorySource {
+    /// The policy whose flat parameters are optimised (the Gaussian mean network).
+    fn policy(&self) -> &Policy;
+    /// Run whole episodes with Gaussian actions `mean(params) + exp(log_std) ⊙ ε`
+    /// over every task of the problem until at least `min_steps` steps were taken.
+    /// Inputs in the batch are already normalised (and joined with task features).
+    fn sample(
+        &mut self,
+        params: &[f64],
+        log_std: &[f64],
+        min_steps: usize,
+    ) -> Result<Batch, SearchError>;
+    /// Mean undiscounted return of the deterministic policy over the problem's tasks
+    /// (for reporting; counts its episodes like any rollout).
+    fn evaluate_mean_return(&mut self, params: &[f64]) -> Result<f64, SearchError>;
+}
+
+/// A problem: what an optimizer may use. Capabilities default to absent.
+pub trait Problem {
+    /// The black-box capability.
+    fn objective(&mut self) -> Option<&mut dyn Objective> {
+        None
+    }
+    /// The trajectory capability.
+    fn trajectories(&mut self) -> Option<&mut dyn TrajectorySource> {
+        None
+    }
+    /// Counters so far (the problem counts every evaluation, episode and step).
+    fn counts(&self) -> Counts;
+    /// Called by the executor after every iteration (e.g. to fold the iteration's
+    /// observation statistics into the normaliser, ARS-style).
+    fn end_iteration(&mut self) {}
+    /// Largest batch the executor will let the problem evaluate from now on
+    /// (`None` = unlimited). Problems refuse larger batches with
+    /// [`SearchError::BudgetExhausted`], so the evaluation budget is never exceeded.
+    fn set_evaluation_limit(&mut self, remaining: Option<u64>);
+}
+
+/// What one iteration reports to the executor.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct IterReport {
+    /// Cost of the best solution found so far.
+    pub best_cost: f64,
+    /// Mean cost of the candidates (or episodes) of this iteration.
+    pub mean_cost: f64,
+    /// Namespaced metrics, e.g. `("losses/kl", 0.008)`.
+    pub metrics: Vec<(String, f64)>,
+    /// The optimizer has converged and asks the executor to stop.
+    pub converged: Option<String>,
+}
+
+/// One policy-search method. Object-safe: the CLI holds a `Box<dyn Optimizer>` chosen by name.
+pub trait Optimizer: Send {
+    /// The name used on the command line (`cmaes`, `racos`, `trpo`).
+    fn name(&self) -> &'static str;
+    /// One iteration: draw/evaluate through the problem, update the internal state.
+    fn next_iter(&mut self, problem: &mut dyn Problem) -> Result<IterReport, SearchError>;
+    /// The solution to use now and its cost: the best-so-far for derivative-free
+    /// methods, the current policy for TRPO. `None` before the first iteration.
+    fn best(&self) -> Option<(&[f64], f64)>;
+    /// The full internal state (for checkpoints), including the RNG.
+    fn save_state(&self) -> Result<serde_json::Value, SearchError>;
+    /// Restore a state written by [`Optimizer::save_state`].
+    fn load_state(&mut self, state: serde_json::Value) -> Result<(), SearchError>;
+}
