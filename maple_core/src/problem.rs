@@ -313,4 +313,7 @@ impl Problem for PolicyProblem {
     fn set_evaluation_limit(&mut self, remaining: Option<u64>) {
         self.limit = remaining;
     }
+    fn save_state(&self) -> Option<serde_json::Value> {
+        serde_json::to_value(&self.state).ok()
+    }
 }

@@ -85,8 +85,11 @@ pub struct IterRecord {
 }
 
 /// Receives every iteration record (progress bars, JSON-lines logs, checkpoints).
+///
+/// Observers see the optimizer and the problem after the iteration, so a
+/// checkpointing observer can save both states at an iteration boundary.
 pub trait Observer {
-    fn observe(&mut self, record: &IterRecord, optimizer: &dyn Optimizer);
+    fn observe(&mut self, record: &IterRecord, optimizer: &dyn Optimizer, problem: &dyn Problem);
 }
 
 /// How a run ended.
@@ -106,6 +109,7 @@ pub struct Executor<'o> {
     budget: Budget,
     observers: Vec<&'o mut dyn Observer>,
     start_iteration: u64,
+    elapsed_offset: f64,
 }
 
 impl<'o> Executor<'o> {
@@ -115,6 +119,7 @@ impl<'o> Executor<'o> {
             budget,
             observers: Vec::new(),
             start_iteration: 0,
+            elapsed_offset: 0.0,
         }
     }
 
@@ -126,8 +131,11 @@ impl<'o> Executor<'o> {
 
     /// Continue a resumed run: the first iteration run is `done + 1`, and the
     /// iteration budget counts the `done` ones.
-    pub fn resume_after(mut self, done: u64) -> Self {
+    /// `elapsed` is the wall time (s) the interrupted run had used; it is added
+    /// to every record's `wall_time`.
+    pub fn resume_after(mut self, done: u64, elapsed: f64) -> Self {
         self.start_iteration = done;
+        self.elapsed_offset = elapsed;
         self
     }
 
@@ -145,7 +153,9 @@ impl<'o> Executor<'o> {
         if b.max_env_steps.is_some_and(|m| counts.env_steps >= m) {
             return Some(StopReason::MaxEnvSteps);
         }
-        if b.max_wall_time.is_some_and(|m| elapsed >= m) {
+        if b
+            .max_wall_time
+            .is_some_and(|m| elapsed.as_secs_f64() + self.elapsed_offset >= m.as_secs_f64()) {
             return Some(StopReason::MaxWallTime);
         }
         None
@@ -186,11 +196,11 @@ impl<'o> Executor<'o> {
                 env_steps: counts.env_steps,
                 best_cost: report.best_cost,
                 mean_cost: report.mean_cost,
-                wall_time: start.elapsed().as_secs_f64(),
+                wall_time: self.elapsed_offset + start.elapsed().as_secs_f64(),
                 metrics: report.metrics,
             };
             for o in self.observers.iter_mut() {
-                o.observe(&record, optimizer);
+                o.observe(&record, optimizer, problem);
             }
             history.push(record);
             if let Some(why) = report.converged {
@@ -210,7 +220,7 @@ impl<'o> Executor<'o> {
             stop_reason,
             iterations: iteration,
             counts: problem.counts(),
-            wall_time: start.elapsed().as_secs_f64(),
+            wall_time: self.elapsed_offset + start.elapsed().as_secs_f64(),
             history,
         })
     }

@@ -119,6 +119,11 @@ pub trait Problem {
     /// (`None` = unlimited). Problems refuse larger batches with
     /// [`SearchError::BudgetExhausted`], so the evaluation budget is never exceeded.
     fn set_evaluation_limit(&mut self, remaining: Option<u64>);
+    /// The problem's own state for a checkpoint (counters, normaliser, seeds
+    /// used); `None` when it has nothing to save.
+    fn save_state(&self) -> Option<serde_json::Value> {
+        None
+    }
 }
 
 /// What one iteration reports to the executor.
