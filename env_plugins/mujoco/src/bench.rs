@@ -1,0 +1,1 @@
+//! Step-rate measurement helpers (used by `maple bench envs`).

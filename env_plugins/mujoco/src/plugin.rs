@@ -1,0 +1,85 @@
+//! The C plugin: the six envs behind maple-env-abi's `export_plugin!`.
+
+use crate::{EnvKind, MujocoEnv, MujocoEnvError, task};
+use maple_env_abi::MAPLE_ERR_INTERNAL;
+use maple_env_abi::export::{EnvDef, Plugin, PluginEnv, PluginError, StepOut, TaskParamDef};
+
+/// Gymnasium's TimeLimit for all six envs; the host truncates there.
+pub const MAX_EPISODE_STEPS: u32 = 1000;
+
+/// The plugin type given to `export_plugin!`.
+pub struct MujocoPlugin;
+
+impl From<MujocoEnvError> for PluginError {
+    fn from(e: MujocoEnvError) -> Self {
+        match e {
+            MujocoEnvError::Simulation(_) => PluginError::simulation(e.to_string()),
+            MujocoEnvError::Model(_) => PluginError { code: MAPLE_ERR_INTERNAL, message: e.to_string() },
+            _ => PluginError::invalid(e.to_string()),
+        }
+    }
+}
+
+/// The ABI declaration of one env with MAPLE.md's default task parameters.
+///
+/// Why no compiled model here: `maple_env_entry` must be cheap, so dimensions and bounds are
+/// constants, checked against the compiled models by a unit test.
+pub fn env_def(kind: EnvKind) -> EnvDef {
+    let (act_low, act_high) = kind.action_bounds();
+    EnvDef {
+        id: kind.id().to_string(),
+        description: kind.description().to_string(),
+        obs_dim: kind.obs_dim(),
+        act_low,
+        act_high,
+        task_params: kind
+            .default_task_params()
+            .into_iter()
+            .map(|p| TaskParamDef {
+                name: p.name,
+                low: p.low,
+                high: p.high,
+                // Every default of the table is given explicitly.
+                default_value: p.default.unwrap_or(p.low),
+            })
+            .collect(),
+        reward_terms: kind.reward_terms().iter().map(|s| s.to_string()).collect(),
+        max_episode_steps: MAX_EPISODE_STEPS,
+    }
+}
+
+struct Instance {
+    env: MujocoEnv,
+}
+
+impl PluginEnv for Instance {
+    fn reset(&mut self, seed: u64, obs: &mut [f64]) -> Result<(), PluginError> {
+        Ok(self.env.reset(seed, obs)?)
+    }
+
+    fn step(&mut self, action: &[f64], obs: &mut [f64], reward_terms: &mut [f64]) -> Result<StepOut, PluginError> {
+        let out = self.env.step(action, obs, reward_terms)?;
+        Ok(StepOut { reward: out.reward, terminated: out.terminated, truncated: false })
+    }
+}
+
+impl Plugin for MujocoPlugin {
+    const NAME: &'static str = "maple-env-mujoco";
+    const VERSION: &'static str = env!("CARGO_PKG_VERSION");
+
+    fn envs() -> Vec<EnvDef> {
+        EnvKind::ALL.into_iter().map(env_def).collect()
+    }
+
+    fn create(index: usize, task_params: &[f64], options: Option<&str>) -> Result<Box<dyn PluginEnv>, PluginError> {
+        let kind = *EnvKind::ALL
+            .get(index)
+            .ok_or_else(|| PluginError::invalid(format!("no env with index {index}")))?;
+        // Validate options first so a bad JSON is reported as such, not as a count mismatch.
+        task::parse_options(options)?;
+        let env = MujocoEnv::with_task(kind, task_params, options)?;
+        Ok(Box::new(Instance { env }))
+    }
+}
+
+maple_env_abi::export_plugin!(MujocoPlugin);
