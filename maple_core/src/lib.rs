@@ -4,13 +4,16 @@
 //! in through the [`env::Env`] trait, policy search through [`search::Optimizer`].
 #![forbid(unsafe_code)]
 
+pub mod artifact;
 pub mod ddcrp;
 pub mod env;
 pub mod forest;
 pub mod kmeans;
+pub mod maple;
 pub mod policy;
 pub mod problem;
 pub mod rollout;
 pub mod search;
 pub mod seed;
 pub mod task;
+pub mod trail;
