@@ -23,7 +23,7 @@
 pub mod bench;
 mod envs;
 mod log_hook;
-mod plugin;
+pub mod plugin;
 mod rng;
 pub mod task;
 

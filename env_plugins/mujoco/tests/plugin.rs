@@ -1,0 +1,166 @@
+//! The declared specs, task-parameter checks, options, reset determinism and the C table.
+
+use maple_env_abi::{MAPLE_ERR_INVALID_ARGUMENT, MAPLE_OK};
+use maple_env_mujoco::{EnvKind, MujocoEnv, MujocoEnvError, spec_for_options};
+use mujoco_rs::prelude::MjtObjBase;
+
+#[test]
+fn declared_specs_match_the_compiled_models() {
+    for kind in EnvKind::ALL {
+        let env = MujocoEnv::new(kind).expect("create");
+        let m = env.model();
+        let (lo, hi) = kind.action_bounds();
+        let ctrl = m.actuator_ctrlrange();
+        assert_eq!(ctrl.len(), lo.len(), "{}", kind.id());
+        for (i, r) in ctrl.iter().enumerate() {
+            assert_eq!((r[0], r[1]), (lo[i], hi[i]), "{} ctrlrange", kind.id());
+        }
+        let mut obs = vec![0.0; kind.obs_dim()];
+        env.observe(&mut obs).expect("observe fits obs_dim");
+        // Every default task parameter names a limited joint whose model value it is
+        // (except Ant, whose model value -30° lies outside MAPLE's interval).
+        for p in kind.default_task_params() {
+            let j = m.name_to_id(MjtObjBase::mjOBJ_JOINT, &p.target).expect("joint exists");
+            assert!(m.jnt_limited()[j], "{} {} limited", kind.id(), p.target);
+            let side = usize::from(p.name.ends_with("_upper"));
+            let model_value = m.jnt_range()[j][side] * if kind.angle_in_degrees() { 180.0 / std::f64::consts::PI } else { 1.0 };
+            let d = p.default.expect("explicit default");
+            if kind == EnvKind::Ant {
+                assert!((model_value + 30.0).abs() < 1e-9);
+                assert_eq!(d, -55.0);
+            } else {
+                assert!((model_value - d).abs() < 1e-9, "{} {}: model {model_value}, default {d}", kind.id(), p.name);
+            }
+        }
+    }
+}
+
+#[test]
+fn default_task_params_give_the_gymnasium_model_bit_for_bit() {
+    for kind in EnvKind::ALL.into_iter().filter(|&k| k != EnvKind::Ant) {
+        let defaults: Vec<f64> = kind.default_task_params().iter().filter_map(|p| p.default).collect();
+        let a = MujocoEnv::with_task(kind, &defaults, None).expect("defaults");
+        let b = MujocoEnv::new(kind).expect("plain");
+        assert_eq!(a.model().jnt_range(), b.model().jnt_range(), "{}", kind.id());
+    }
+}
+
+#[test]
+fn degrees_are_converted_and_set() {
+    let env = MujocoEnv::with_task(EnvKind::Ant, &[-60.0, -58.0], None).expect("ant");
+    let m = env.model();
+    let j = m.name_to_id(MjtObjBase::mjOBJ_JOINT, "ankle_2").expect("ankle_2");
+    assert_eq!(m.jnt_range()[j][1], (-60.0f64).to_radians());
+}
+
+#[test]
+fn bad_task_params_are_refused() {
+    let hc = EnvKind::HalfCheetah;
+    let err = |r: Result<MujocoEnv, MujocoEnvError>| r.expect_err("must fail").to_string();
+    assert!(err(MujocoEnv::with_task(hc, &[0.0], None)).contains("takes 2 task parameters"));
+    assert!(err(MujocoEnv::with_task(hc, &[f64::NAN, 1.0], None)).contains("outside"));
+    assert!(err(MujocoEnv::with_task(hc, &[-2.0, 1.0], None)).contains("outside"));
+    assert!(err(MujocoEnv::with_task(hc, &[1.2, 0.9], None)).contains("must be below"));
+    assert!(err(MujocoEnv::with_task(hc, &[1.0, 1.0], None)).contains("must be below"));
+    assert!(MujocoEnv::with_task(hc, &[1.0, 1.1], None).is_ok());
+    assert!(err(MujocoEnv::with_task(EnvKind::Swimmer, &[-79.0, 100.0], None)).contains("outside"));
+}
+
+const OPTIONS: &str = r#"{"task_params":[
+  {"name":"bshin_upper","attribute":"joint_range_upper","target":"bshin","low":0.5,"high":1.2,"unit":"rad"},
+  {"name":"torso_mass","attribute":"body_mass","target":"torso","low":5,"high":9},
+  {"name":"ffoot_friction","attribute":"geom_friction","target":"ffoot","low":0.2,"high":1.0},
+  {"name":"bthigh_damping","attribute":"dof_damping","target":"bthigh","low":1,"high":10,"default":6},
+  {"name":"fthigh_lower_deg","attribute":"joint_range_lower","target":"fthigh","low":-70,"high":-40,"unit":"deg"}
+]}"#;
+
+#[test]
+fn options_define_a_new_distribution() {
+    let (names, lows, highs, defaults) = spec_for_options("HalfCheetah-v5", Some(OPTIONS)).expect("spec");
+    assert_eq!(names, ["bshin_upper", "torso_mass", "ffoot_friction", "bthigh_damping", "fthigh_lower_deg"]);
+    assert_eq!(lows, [0.5, 5.0, 0.2, 1.0, -70.0]);
+    assert_eq!(highs, [1.2, 9.0, 1.0, 10.0, -40.0]);
+    // Model values clamped into the bounds: bshin upper .785, fthigh lower -1 rad = -57.3°.
+    assert!((defaults[0] - 0.785).abs() < 1e-12);
+    assert!((5.0..=9.0).contains(&defaults[1]));
+    assert_eq!(defaults[3], 6.0);
+    assert!((defaults[4] + 57.29577951308232).abs() < 1e-9);
+
+    let env = MujocoEnv::with_task(EnvKind::HalfCheetah, &[1.0, 8.0, 0.5, 2.0, -45.0], Some(OPTIONS)).expect("create");
+    let m = env.model();
+    let id = |t, n| m.name_to_id(t, n).expect("name");
+    assert_eq!(m.jnt_range()[id(MjtObjBase::mjOBJ_JOINT, "bshin")][1], 1.0);
+    assert_eq!(m.body_mass()[id(MjtObjBase::mjOBJ_BODY, "torso")], 8.0);
+    assert_eq!(m.geom_friction()[id(MjtObjBase::mjOBJ_GEOM, "ffoot")][0], 0.5);
+    let dof = m.jnt_dofadr()[id(MjtObjBase::mjOBJ_JOINT, "bthigh")] as usize;
+    assert_eq!(m.dof_damping()[dof], 2.0);
+    assert_eq!(m.jnt_range()[id(MjtObjBase::mjOBJ_JOINT, "fthigh")][0], (-45.0f64).to_radians());
+    // The default model is untouched by another instance's task.
+    let plain = MujocoEnv::new(EnvKind::HalfCheetah).expect("plain");
+    assert_eq!(plain.model().jnt_range()[id(MjtObjBase::mjOBJ_JOINT, "bshin")][1], 0.785);
+}
+
+#[test]
+fn bad_options_are_refused() {
+    for (opts, needle) in [
+        ("not json", "not valid"),
+        (r#"{"task_params":[{"name":"a","attribute":"joint_range_upper","target":"nope","low":0,"high":1}]}"#, "no joint named"),
+        (r#"{"task_params":[{"name":"a","attribute":"body_mass","target":"torso","low":0,"high":1}]}"#, "mass must be > 0"),
+        (r#"{"task_params":[{"name":"a","attribute":"body_mass","target":"torso","low":1,"high":2,"unit":"deg"}]}"#, "joint ranges only"),
+        (r#"{"task_params":[{"name":"a","attribute":"geom_friction","target":"ffoot","low":2,"high":1}]}"#, "low <= high"),
+        (r#"{"task_params":[{"name":"a","attribute":"colour","target":"ffoot","low":0,"high":1}]}"#, "not valid"),
+        (r#"{"task_params":[{"name":"a","attribute":"body_mass","target":"torso","low":1,"high":2,"default":3}]}"#, "outside"),
+    ] {
+        let e = spec_for_options("HalfCheetah-v5", Some(opts)).expect_err(opts);
+        assert!(e.contains(needle), "{opts}: {e}");
+    }
+    assert!(spec_for_options("Hopper-v5", None).expect_err("unknown").contains("unknown env"));
+}
+
+#[test]
+fn reset_is_a_function_of_the_seed() {
+    for kind in EnvKind::ALL {
+        let mut a = MujocoEnv::new(kind).expect("a");
+        let mut b = MujocoEnv::new(kind).expect("b");
+        let (mut oa, mut ob) = (vec![0.0; kind.obs_dim()], vec![0.0; kind.obs_dim()]);
+        a.reset(3, &mut oa).expect("reset");
+        let mut terms = vec![0.0; kind.reward_terms().len()];
+        let act = vec![0.1; kind.action_bounds().0.len()];
+        a.step(&act, &mut oa, &mut terms).expect("step");
+        b.reset(3, &mut ob).expect("reset");
+        b.step(&act, &mut ob, &mut terms).expect("step");
+        assert_eq!(oa, ob, "{}", kind.id());
+        b.reset(4, &mut ob).expect("reset");
+        a.reset(3, &mut oa).expect("reset");
+        assert_ne!(oa, ob, "{}", kind.id());
+    }
+}
+
+#[test]
+fn the_c_table_creates_resets_and_steps() {
+    let table = maple_env_mujoco::plugin::maple_env_entry();
+    assert!(!table.is_null());
+    // SAFETY: the entry returns a pointer to the plugin's static table.
+    let t = unsafe { &*table };
+    assert_eq!(t.n_envs, 6);
+    let (create, reset, step, destroy) = (t.create.unwrap(), t.reset.unwrap(), t.step.unwrap(), t.destroy.unwrap());
+    let mut env = std::ptr::null_mut();
+    let mut err = [0 as std::ffi::c_char; 256];
+    let params = [0.0, 1.5];
+    // SAFETY: index 1 is HalfCheetah-v5 (2 task params); buffers have the declared sizes.
+    unsafe {
+        assert_eq!(create(1, params.as_ptr(), 2, std::ptr::null(), &mut env, err.as_mut_ptr(), err.len()), MAPLE_OK);
+        let mut obs = [0.0; 17];
+        assert_eq!(reset(env, 9, obs.as_mut_ptr()), MAPLE_OK);
+        let (act, mut r, mut terms, mut flags) = ([0.5; 6], 0.0, [0.0; 2], 0u32);
+        assert_eq!(step(env, act.as_ptr(), obs.as_mut_ptr(), &mut r, terms.as_mut_ptr(), &mut flags), MAPLE_OK);
+        assert_eq!(flags, 0);
+        assert!((r - (terms[0] + terms[1])).abs() < 1e-12);
+        destroy(env);
+        let bad = [1.2, 0.9];
+        let code = create(1, bad.as_ptr(), 2, std::ptr::null(), &mut env, err.as_mut_ptr(), err.len());
+        assert_eq!(code, MAPLE_ERR_INVALID_ARGUMENT);
+        let msg = std::ffi::CStr::from_ptr(err.as_ptr()).to_string_lossy().into_owned();
+        assert!(msg.contains("bthigh"), "{msg}");
+    }
+}
