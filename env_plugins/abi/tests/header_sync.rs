@@ -1,0 +1,129 @@
+//! The header is the contract; the Rust mirror must agree with it byte for
+//! byte. This test compiles a C program against `include/maple_env.h` with the
+//! system C compiler (`$CC`, else `cc`), which prints `sizeof`, `_Alignof` and
+//! every `offsetof`, and compares them with the Rust layout. It also checks
+//! that the constants agree.
+
+use maple_env_abi::*;
+use std::collections::BTreeMap;
+use std::mem::{align_of, offset_of, size_of};
+use std::process::Command;
+
+/// The C side: one `name value` line per fact.
+const PROGRAM: &str = r#"
+#include <stdio.h>
+#include <stddef.h>
+#include "maple_env.h"
+#define SIZE(T) printf(#T ".size %zu\n" #T ".align %zu\n", sizeof(T), _Alignof(T))
+#define OFF(T, f) printf(#T "." #f " %zu\n", offsetof(T, f))
+#define CONST(c) printf(#c " %lld\n", (long long)(c))
+int main(void) {
+    SIZE(MapleTaskParam);
+    OFF(MapleTaskParam, name); OFF(MapleTaskParam, low); OFF(MapleTaskParam, high);
+    OFF(MapleTaskParam, default_value);
+    SIZE(MapleEnvDesc);
+    OFF(MapleEnvDesc, struct_size); OFF(MapleEnvDesc, obs_dim); OFF(MapleEnvDesc, act_dim);
+    OFF(MapleEnvDesc, n_task_params); OFF(MapleEnvDesc, n_reward_terms);
+    OFF(MapleEnvDesc, max_episode_steps); OFF(MapleEnvDesc, id); OFF(MapleEnvDesc, description);
+    OFF(MapleEnvDesc, act_low); OFF(MapleEnvDesc, act_high); OFF(MapleEnvDesc, task_params);
+    OFF(MapleEnvDesc, reward_terms);
+    SIZE(MapleEnvPlugin);
+    OFF(MapleEnvPlugin, abi_major); OFF(MapleEnvPlugin, abi_minor); OFF(MapleEnvPlugin, table_size);
+    OFF(MapleEnvPlugin, env_desc_size); OFF(MapleEnvPlugin, task_param_size);
+    OFF(MapleEnvPlugin, n_envs); OFF(MapleEnvPlugin, name); OFF(MapleEnvPlugin, version);
+    OFF(MapleEnvPlugin, envs); OFF(MapleEnvPlugin, create); OFF(MapleEnvPlugin, reset);
+    OFF(MapleEnvPlugin, step); OFF(MapleEnvPlugin, destroy); OFF(MapleEnvPlugin, last_error);
+    CONST(MAPLE_ENV_ABI_MAJOR); CONST(MAPLE_ENV_ABI_MINOR);
+    CONST(MAPLE_OK); CONST(MAPLE_ERR_INVALID_ARGUMENT); CONST(MAPLE_ERR_SIMULATION);
+    CONST(MAPLE_ERR_INTERNAL); CONST(MAPLE_STEP_TERMINATED); CONST(MAPLE_STEP_TRUNCATED);
+    printf("MAPLE_ENV_ENTRY_SYMBOL.len %zu\n", sizeof(MAPLE_ENV_ENTRY_SYMBOL) - 1);
+    return 0;
+}
+"#;
+
+fn c_facts() -> BTreeMap<String, i64> {
+    let dir = std::env::temp_dir().join(format!("maple-header-sync-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).expect("create a temp dir");
+    let src = dir.join("sync.c");
+    let exe = dir.join("sync");
+    std::fs::write(&src, PROGRAM).expect("write the C program");
+    let include = std::path::Path::new(header_path()).parent().expect("header has a dir");
+    let cc = std::env::var("CC").unwrap_or_else(|_| "cc".into());
+    let out = Command::new(&cc)
+        .args(["-std=c11", "-Wall", "-Werror", "-I"])
+        .arg(include)
+        .arg(&src)
+        .arg("-o")
+        .arg(&exe)
+        .output()
+        .unwrap_or_else(|e| panic!("cannot run the C compiler `{cc}` (set CC): {e}"));
+    assert!(
+        out.status.success(),
+        "the header does not compile as C11:\n{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let run = Command::new(&exe).output().expect("run the C program");
+    assert!(run.status.success());
+    let _ = std::fs::remove_dir_all(&dir);
+    String::from_utf8(run.stdout)
+        .expect("ASCII output")
+        .lines()
+        .map(|l| {
+            let (k, v) = l.split_once(' ').expect("`name value` lines");
+            (k.to_string(), v.parse().expect("a number"))
+        })
+        .collect()
+}
+
+macro_rules! rust_facts {
+    ($($t:ident { $($f:ident),* })*) => {{
+        let mut m = BTreeMap::new();
+        $(
+            m.insert(concat!(stringify!($t), ".size").to_string(), size_of::<$t>() as i64);
+            m.insert(concat!(stringify!($t), ".align").to_string(), align_of::<$t>() as i64);
+            $( m.insert(concat!(stringify!($t), ".", stringify!($f)).to_string(), offset_of!($t, $f) as i64); )*
+        )*
+        m
+    }};
+}
+
+#[test]
+fn rust_layout_matches_the_c_header() {
+    let c = c_facts();
+    let mut rust = rust_facts! {
+        MapleTaskParam { name, low, high, default_value }
+        MapleEnvDesc { struct_size, obs_dim, act_dim, n_task_params, n_reward_terms,
+            max_episode_steps, id, description, act_low, act_high, task_params, reward_terms }
+        MapleEnvPlugin { abi_major, abi_minor, table_size, env_desc_size, task_param_size,
+            n_envs, name, version, envs, create, reset, step, destroy, last_error }
+    };
+    for (k, v) in [
+        ("MAPLE_ENV_ABI_MAJOR", ABI_MAJOR as i64),
+        ("MAPLE_ENV_ABI_MINOR", ABI_MINOR as i64),
+        ("MAPLE_OK", MAPLE_OK as i64),
+        ("MAPLE_ERR_INVALID_ARGUMENT", MAPLE_ERR_INVALID_ARGUMENT as i64),
+        ("MAPLE_ERR_SIMULATION", MAPLE_ERR_SIMULATION as i64),
+        ("MAPLE_ERR_INTERNAL", MAPLE_ERR_INTERNAL as i64),
+        ("MAPLE_STEP_TERMINATED", MAPLE_STEP_TERMINATED as i64),
+        ("MAPLE_STEP_TRUNCATED", MAPLE_STEP_TRUNCATED as i64),
+        ("MAPLE_ENV_ENTRY_SYMBOL.len", ENTRY_SYMBOL.len() as i64),
+    ] {
+        rust.insert(k.to_string(), v);
+    }
+    let mismatches: Vec<String> = rust
+        .iter()
+        .filter(|(k, v)| c.get(*k) != Some(v))
+        .map(|(k, v)| format!("{k}: Rust {v}, C {:?}", c.get(k)))
+        .collect();
+    assert!(mismatches.is_empty(), "header and Rust mirror disagree:\n{}", mismatches.join("\n"));
+    // Every fact the C side printed was compared (no field forgotten on the Rust side).
+    let unchecked: Vec<&String> = c.keys().filter(|k| !rust.contains_key(*k)).collect();
+    assert!(unchecked.is_empty(), "C facts not compared: {unchecked:?}");
+}
+
+#[test]
+fn function_pointers_are_nullable_and_pointer_sized() {
+    // Option<extern fn> is guaranteed to use the null niche, so NULL in C is None in Rust.
+    assert_eq!(size_of::<Option<StepFn>>(), size_of::<*const ()>());
+    assert_eq!(size_of::<Option<CreateFn>>(), size_of::<*const ()>());
+}
