@@ -6,8 +6,12 @@ use std::process::ExitCode;
 mod bench;
 mod bench_envs;
 mod bench_optimizers;
+mod config;
 mod envs;
+mod optimizers;
+mod plots;
 mod plugins;
+mod progress;
 mod reuse;
 mod train;
 

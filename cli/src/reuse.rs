@@ -1,10 +1,102 @@
-//! (being written)
+//! `maple reuse`: score a trained meta-policy on unseen tasks.
 
+use crate::config::RunConfig;
+use crate::plugins::PluginArgs;
+use anyhow::Context;
+use maple_core::artifact::MetaPolicy;
+use std::fmt::Write as _;
+use std::path::PathBuf;
 use std::process::ExitCode;
 
+/// Draw unseen tasks from the run's task distribution, assign each to a group
+/// (MAPLE-P: classifier on τ; MAPLE-R: run the prototypes, classifier on the
+/// reward vector; Single: the nearest training task, i.e. Neighbor), run the
+/// chosen policy and report the returns.
 #[derive(clap::Args)]
-pub struct ReuseArgs {}
+pub struct ReuseArgs {
+    /// A run folder written by `maple train`.
+    #[arg(long)]
+    run: PathBuf,
+    /// Number of unseen test tasks.
+    #[arg(long, default_value_t = 10)]
+    test_tasks: usize,
+    /// Seed of the test tasks and episodes.
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
+    /// Episodes per test task.
+    #[arg(long, default_value_t = 1)]
+    episodes: usize,
+    /// Worker threads (0 = one per core).
+    #[arg(long, default_value_t = 0)]
+    threads: usize,
+    /// Print mean and per-task returns as JSON.
+    #[arg(long)]
+    json: bool,
+    #[command(flatten)]
+    plugins: PluginArgs,
+}
 
-pub fn run(_a: ReuseArgs) -> anyhow::Result<ExitCode> {
-    anyhow::bail!("not implemented yet")
+pub fn run(a: ReuseArgs) -> anyhow::Result<ExitCode> {
+    anyhow::ensure!(a.test_tasks >= 1, "--test-tasks must be at least 1");
+    anyhow::ensure!(a.episodes >= 1, "--episodes must be at least 1");
+    let cfg = RunConfig::load_json(&a.run.join("config.json"))?;
+    let meta = MetaPolicy::load(&a.run.join("meta_policy.json"))?;
+    let registry = crate::plugins::registry(&a.plugins)?;
+    let factory = cfg.factory(&registry)?;
+    let tasks = meta
+        .distribution
+        .sample_tasks(a.test_tasks, a.seed, "test-task")?;
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(a.threads)
+        .build()
+        .context("cannot start worker threads")?;
+    let (results, steps) =
+        pool.install(|| maple_core::maple::reuse(&meta, factory, &tasks, a.episodes, a.seed))?;
+    let mean = results.iter().map(|r| r.ret).sum::<f64>() / results.len() as f64;
+
+    let mut csv = String::from("task,");
+    for p in &meta.distribution.params {
+        let _ = write!(csv, "{},", p.name);
+    }
+    csv.push_str("group,return\n");
+    for (i, r) in results.iter().enumerate() {
+        let _ = write!(csv, "{i},");
+        for v in &r.params {
+            let _ = write!(csv, "{v},");
+        }
+        let _ = writeln!(csv, "{},{}", r.group, r.ret);
+    }
+    let csv_path = a.run.join(format!("reuse-s{}.csv", a.seed));
+    maple_core::artifact::write_atomic(&csv_path, csv.as_bytes())
+        .with_context(|| format!("cannot write {}", csv_path.display()))?;
+    let report = serde_json::json!({
+        "method": meta.method,
+        "env": meta.env_id,
+        "seed": a.seed,
+        "test_tasks": a.test_tasks,
+        "episodes": a.episodes,
+        "mean_return": mean,
+        "returns": results.iter().map(|r| r.ret).collect::<Vec<_>>(),
+        "groups": results.iter().map(|r| r.group).collect::<Vec<_>>(),
+        "env_steps": steps,
+        "csv": csv_path,
+    });
+    maple_core::artifact::write_atomic(
+        &a.run.join(format!("reuse-s{}.json", a.seed)),
+        serde_json::to_string_pretty(&report)?.as_bytes(),
+    )?;
+    if a.json {
+        println!("{}", serde_json::to_string_pretty(&report)?);
+    } else {
+        println!(
+            "{} on {}: mean return {:.2} over {} unseen tasks ({} env steps); per task: {}",
+            meta.method,
+            meta.env_id,
+            mean,
+            results.len(),
+            steps,
+            csv_path.display()
+        );
+    }
+    Ok(ExitCode::SUCCESS)
 }

@@ -151,13 +151,14 @@ impl MetaPolicy {
             path: p.clone(),
             source,
         })?;
-        let nl = bytes
-            .iter()
-            .position(|b| *b == b'\n')
-            .ok_or_else(|| ArtifactError::NotAnArtifact {
-                path: p.clone(),
-                detail: "no header line".into(),
-            })?;
+        let nl =
+            bytes
+                .iter()
+                .position(|b| *b == b'\n')
+                .ok_or_else(|| ArtifactError::NotAnArtifact {
+                    path: p.clone(),
+                    detail: "no header line".into(),
+                })?;
         let header: Header =
             serde_json::from_slice(&bytes[..nl]).map_err(|e| ArtifactError::NotAnArtifact {
                 path: p.clone(),
@@ -246,7 +247,9 @@ mod tests {
         let e = MetaPolicy::load(&path).unwrap_err().to_string();
         assert!(e.contains("corrupt"), "{e}");
 
-        let s = String::from_utf8(bytes).unwrap().replacen("\"version\":1", "\"version\":9", 1);
+        let s = String::from_utf8(bytes)
+            .unwrap()
+            .replacen("\"version\":1", "\"version\":9", 1);
         std::fs::write(&path, s).unwrap();
         let e = MetaPolicy::load(&path).unwrap_err().to_string();
         assert!(e.contains("version 9"), "{e}");

@@ -271,7 +271,9 @@ impl<'a> Trainer<'a> {
             return Err(MapleError::Config("train_tasks must be at least 1".into()));
         }
         if config.eval_episodes == 0 || config.problem.episodes_per_task == 0 {
-            return Err(MapleError::Config("episode counts must be at least 1".into()));
+            return Err(MapleError::Config(
+                "episode counts must be at least 1".into(),
+            ));
         }
         if config.method.uses_trails() && config.depth == 0 {
             return Err(MapleError::Config("depth must be at least 1".into()));
@@ -452,9 +454,7 @@ impl<'a> Trainer<'a> {
     pub fn train(&mut self, reporter: &mut dyn Reporter) -> Result<TrainOutcome, MapleError> {
         let cfg = self.config.clone();
         let m = cfg.train_tasks;
-        let train = self
-            .distribution
-            .sample_tasks(m, cfg.seed, "train-task")?;
+        let train = self.distribution.sample_tasks(m, cfg.seed, "train-task")?;
         let mut times = StageTimes::default();
         let mut runs = BTreeMap::new();
         let mut groups = Vec::new();
@@ -470,7 +470,9 @@ impl<'a> Trainer<'a> {
 
         if cfg.method == Method::Lstm && cfg.policy != PolicyArch::Linear {
             // The LSTM baseline has its own network; say so rather than ignore the flag silently.
-            reporter.stage("note: the lstm method uses an LSTM policy (lstm_hidden); --policy is ignored");
+            reporter.stage(
+                "note: the lstm method uses an LSTM policy (lstm_hidden); --policy is ignored",
+            );
         }
 
         let features: Vec<Vec<f64>>;
@@ -543,7 +545,10 @@ impl<'a> Trainer<'a> {
             features = if cfg.method.reward_feature() {
                 vectors
             } else {
-                train.iter().map(|t| self.distribution.normalize(t)).collect()
+                train
+                    .iter()
+                    .map(|t| self.distribution.normalize(t))
+                    .collect()
             };
 
             // Step 5: the group classifier Ψ (feature → group).
@@ -608,7 +613,13 @@ impl<'a> Trainer<'a> {
                     let arch = PolicyArch::Lstm {
                         hidden: cfg.lstm_hidden,
                     };
-                    let run = self.run("lstm", tasks, self.policy(arch, 0), cfg.iterations, reporter)?;
+                    let run = self.run(
+                        "lstm",
+                        tasks,
+                        self.policy(arch, 0),
+                        cfg.iterations,
+                        reporter,
+                    )?;
                     policies.push(run.policy.clone());
                     curve_parts.push(("lstm".into(), m));
                     runs.insert("lstm".into(), run);
@@ -773,7 +784,12 @@ struct LogLine<'a> {
 }
 
 impl RunObserver<'_, '_> {
-    fn write(&mut self, record: &IterRecord, optimizer: &dyn Optimizer, problem: &dyn Problem) -> Result<(), MapleError> {
+    fn write(
+        &mut self,
+        record: &IterRecord,
+        optimizer: &dyn Optimizer,
+        problem: &dyn Problem,
+    ) -> Result<(), MapleError> {
         let io = |source| MapleError::Io {
             path: self.log.display().to_string(),
             source,
@@ -904,7 +920,9 @@ pub fn reuse(
                         .sum::<f64>()
                 };
                 Ok((0..meta.train_tasks.len())
-                    .min_by(|&a, &b| dist(&meta.train_tasks[a]).total_cmp(&dist(&meta.train_tasks[b])))
+                    .min_by(|&a, &b| {
+                        dist(&meta.train_tasks[a]).total_cmp(&dist(&meta.train_tasks[b]))
+                    })
                     .unwrap_or(0))
             }
             _ => match &meta.classifier {

@@ -85,7 +85,12 @@ impl TaskDistribution {
 
     /// `m` tasks; task `i` drawn from the child seed `(seed, label, i)`, so that
     /// the first tasks do not change when `m` grows.
-    pub fn sample_tasks(&self, m: usize, seed: u64, label: &str) -> Result<Vec<Vec<f64>>, TaskError> {
+    pub fn sample_tasks(
+        &self,
+        m: usize,
+        seed: u64,
+        label: &str,
+    ) -> Result<Vec<Vec<f64>>, TaskError> {
         (0..m)
             .map(|i| self.sample(&mut seed::rng(seed, label, i as u64)))
             .collect()

@@ -136,7 +136,7 @@ pub fn build_tables<P: Plugin>(
     let mut params = Vec::new();
     let mut term_ptrs = Vec::new();
     let mut descs = Vec::new();
-    let mut keep = |s: &str, strings: &mut Vec<CString>| {
+    let keep = |s: &str, strings: &mut Vec<CString>| {
         let c = cstring(s);
         let p = c.as_ptr();
         strings.push(c);

@@ -208,9 +208,8 @@ impl Policy {
     /// `params` must have `n_params` entries (checked once by the caller).
     pub fn act(&self, params: &[f64], input: &[f64], state: &mut PolicyState, action: &mut [f64]) {
         match &self.arch {
-            PolicyArch::Lstm { hidden } => {
-                Lstm::new(self.input_dim(), *hidden, self.act_dim).step(params, input, state, action)
-            }
+            PolicyArch::Lstm { hidden } => Lstm::new(self.input_dim(), *hidden, self.act_dim)
+                .step(params, input, state, action),
             _ => self
                 .mlp()
                 .expect("feed-forward arch has an MLP")

@@ -153,9 +153,9 @@ impl<'o> Executor<'o> {
         if b.max_env_steps.is_some_and(|m| counts.env_steps >= m) {
             return Some(StopReason::MaxEnvSteps);
         }
-        if b
-            .max_wall_time
-            .is_some_and(|m| elapsed.as_secs_f64() + self.elapsed_offset >= m.as_secs_f64()) {
+        if b.max_wall_time
+            .is_some_and(|m| elapsed.as_secs_f64() + self.elapsed_offset >= m.as_secs_f64())
+        {
             return Some(StopReason::MaxWallTime);
         }
         None
@@ -206,7 +206,11 @@ impl<'o> Executor<'o> {
             if let Some(why) = report.converged {
                 break StopReason::Converged(why);
             }
-            if self.budget.target_cost.is_some_and(|t| report.best_cost <= t) {
+            if self
+                .budget
+                .target_cost
+                .is_some_and(|t| report.best_cost <= t)
+            {
                 break StopReason::TargetReached;
             }
         };

@@ -14,8 +14,8 @@ pub mod functions;
 
 pub use executor::{Budget, Executor, IterRecord, Observer, RunResult, StopReason};
 
-use crate::rollout::Batch;
 use crate::policy::Policy;
+use crate::rollout::Batch;
 use serde::{Deserialize, Serialize};
 use thiserror::Error;
 
