@@ -1,0 +1,396 @@
+//! The safe side of the boundary: a factory that validates task parameters
+//! and an env that clips actions, enforces the time limit and refuses
+//! non-finite values.
+//!
+//! The step path allocates nothing and formats nothing unless an error
+//! happens: buffers are sized once in [`HostFactory::make`].
+
+use crate::load::{LoadedPlugin, PluginFns};
+use maple_core::env::{Env, EnvError, EnvFactory, EnvSpec, Step};
+use maple_env_abi::{
+    MAPLE_ERR_INTERNAL, MAPLE_ERR_INVALID_ARGUMENT, MAPLE_ERR_SIMULATION, MAPLE_OK,
+    MAPLE_STEP_TERMINATED, MAPLE_STEP_TRUNCATED, MapleEnv,
+};
+use std::ffi::{CStr, CString, c_char};
+use std::ptr::NonNull;
+use std::sync::Arc;
+
+/// Size of the buffer `create` writes its error message into.
+const CREATE_ERR_LEN: usize = 1024;
+
+/// Makes [`HostEnv`]s of one env of a loaded plugin. Shared across threads
+/// (the header makes `create` thread-safe).
+pub struct HostFactory {
+    plugin: Arc<LoadedPlugin>,
+    index: u32,
+    spec: Arc<EnvSpec>,
+    options: Option<CString>,
+}
+
+impl std::fmt::Debug for HostFactory {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("HostFactory")
+            .field("env", &self.spec.id)
+            .field("plugin", &self.plugin.path())
+            .field("options", &self.options)
+            .finish()
+    }
+}
+
+impl HostFactory {
+    /// A factory for env `index` of `plugin` with an already validated `spec`
+    /// (the plugin's own or an accepted override) and `options` for `create`.
+    pub(crate) fn new(
+        plugin: Arc<LoadedPlugin>,
+        index: u32,
+        spec: EnvSpec,
+        options: Option<CString>,
+    ) -> Self {
+        Self {
+            plugin,
+            index,
+            spec: Arc::new(spec),
+            options,
+        }
+    }
+
+    /// The plugin the env comes from.
+    pub fn plugin(&self) -> &LoadedPlugin {
+        &self.plugin
+    }
+
+    /// Checks `task` against the spec: the count, finiteness and bounds.
+    pub fn validate_task(&self, task: &[f64]) -> Result<(), EnvError> {
+        let spec = &self.spec;
+        if task.len() != spec.task_params.len() {
+            let names: Vec<&str> = spec.task_params.iter().map(|p| p.name.as_str()).collect();
+            return Err(EnvError::InvalidArgument(format!(
+                "{} takes {} task parameters ({}), got {}",
+                spec.id,
+                names.len(),
+                names.join(", "),
+                task.len()
+            )));
+        }
+        for (p, &v) in spec.task_params.iter().zip(task) {
+            if !v.is_finite() || v < p.low || v > p.high {
+                return Err(EnvError::InvalidArgument(format!(
+                    "{}: task parameter `{}` = {v} is outside [{}, {}]",
+                    spec.id, p.name, p.low, p.high
+                )));
+            }
+        }
+        Ok(())
+    }
+
+    /// Like [`EnvFactory::make`] but returns the concrete type.
+    pub fn make_host_env(&self, task: &[f64]) -> Result<HostEnv, EnvError> {
+        self.validate_task(task)?;
+        let mut out: *mut MapleEnv = std::ptr::null_mut();
+        let mut err = [0 as c_char; CREATE_ERR_LEN];
+        let params = if task.is_empty() {
+            std::ptr::null()
+        } else {
+            task.as_ptr()
+        };
+        let options = self
+            .options
+            .as_ref()
+            .map_or(std::ptr::null(), |o| o.as_ptr());
+        // SAFETY: the table was validated at load time; `params` holds
+        // task.len() values (the declared count, checked above), `options` is
+        // NULL or NUL-terminated, `out` and `err` are writable for the sizes passed.
+        let rc = unsafe {
+            (self.plugin.fns.create)(
+                self.index,
+                params,
+                task.len() as u32,
+                options,
+                &mut out,
+                err.as_mut_ptr(),
+                err.len(),
+            )
+        };
+        if rc != MAPLE_OK {
+            // Guard against a plugin that forgot the terminating NUL.
+            err[CREATE_ERR_LEN - 1] = 0;
+            // SAFETY: err is NUL-terminated (forced above) and lives on our stack.
+            let msg = unsafe { CStr::from_ptr(err.as_ptr()) }.to_string_lossy();
+            return Err(code_error(
+                rc,
+                format!(
+                    "{} (plugin {}): create: {msg}",
+                    self.spec.id,
+                    self.plugin.path().display()
+                ),
+            ));
+        }
+        let Some(raw) = NonNull::new(out) else {
+            return Err(EnvError::Plugin(format!(
+                "{} (plugin {}): create returned MAPLE_OK but no instance",
+                self.spec.id,
+                self.plugin.path().display()
+            )));
+        };
+        Ok(HostEnv {
+            raw,
+            fns: self.plugin.fns,
+            plugin: Arc::clone(&self.plugin),
+            spec: Arc::clone(&self.spec),
+            action: vec![0.0; self.spec.act_dim],
+            terms: vec![0.0; self.spec.reward_terms.len()],
+            steps: 0,
+            state: State::NeedsReset,
+        })
+    }
+}
+
+impl EnvFactory for HostFactory {
+    fn spec(&self) -> &EnvSpec {
+        &self.spec
+    }
+
+    fn make(&self, task: &[f64]) -> Result<Box<dyn Env>, EnvError> {
+        Ok(Box::new(self.make_host_env(task)?))
+    }
+}
+
+/// Where an instance is in its episode.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum State {
+    /// Created, or the episode ended (done or a recoverable error): reset next.
+    NeedsReset,
+    /// Between reset and the end of the episode.
+    Running,
+    /// The plugin reported an internal error (a bug or a caught panic): unusable.
+    Poisoned,
+}
+
+/// One plugin env instance behind the safe [`Env`] interface.
+///
+/// - actions are clipped into the declared bounds (a NaN action is refused);
+/// - the host counts steps: the step that reaches `max_episode_steps` is
+///   `truncated` whatever the plugin says;
+/// - a non-finite observation, reward or reward term is
+///   [`EnvError::NonFinite`] naming the env and the step index (0-based);
+/// - error codes become [`EnvError`]s carrying the plugin's `last_error`;
+/// - stepping before `reset`, after the episode ended or after an error is
+///   refused (the plugin never sees such a call); after
+///   `MAPLE_ERR_INTERNAL` the instance refuses every call;
+/// - the instance is destroyed on drop.
+pub struct HostEnv {
+    raw: NonNull<MapleEnv>,
+    fns: PluginFns,
+    plugin: Arc<LoadedPlugin>,
+    spec: Arc<EnvSpec>,
+    /// The clipped action handed to the plugin.
+    action: Vec<f64>,
+    /// Reward terms when the caller passes an empty slice.
+    terms: Vec<f64>,
+    steps: u32,
+    state: State,
+}
+
+// SAFETY: the header allows moving an instance between threads between calls;
+// `&mut self` on every call ensures one thread at a time. The plugin table is
+// immutable and the library is never unloaded.
+unsafe impl Send for HostEnv {}
+
+/// Maps an ABI error code to the core's error type.
+fn code_error(rc: i32, msg: String) -> EnvError {
+    match rc {
+        MAPLE_ERR_INVALID_ARGUMENT => EnvError::InvalidArgument(msg),
+        MAPLE_ERR_SIMULATION => EnvError::Simulation(msg),
+        MAPLE_ERR_INTERNAL => EnvError::Plugin(msg),
+        other => EnvError::Plugin(format!("{msg} (unknown error code {other})")),
+    }
+}
+
+impl HostEnv {
+    /// Steps taken in the current episode.
+    pub fn steps(&self) -> u32 {
+        self.steps
+    }
+
+    /// "`id` (plugin /path)": the prefix of every error message. Only built on errors.
+    fn who(&self) -> String {
+        format!("{} (plugin {})", self.spec.id, self.plugin.path().display())
+    }
+
+    /// The plugin's last error message, fetched after a failed call.
+    fn last_error(&self) -> String {
+        let mut buf = vec![0 as c_char; 512];
+        loop {
+            // SAFETY: `raw` is a live instance; `buf` holds buf.len() bytes.
+            let full = unsafe { (self.fns.last_error)(self.raw.as_ptr(), buf.as_mut_ptr(), buf.len()) };
+            if full < buf.len() || buf.len() >= 1 << 16 {
+                let last = buf.len() - 1;
+                buf[last] = 0;
+                // SAFETY: NUL-terminated (forced above), owned by us.
+                let msg = unsafe { CStr::from_ptr(buf.as_ptr()) }.to_string_lossy().into_owned();
+                return if msg.is_empty() {
+                    "(the plugin gave no message)".into()
+                } else {
+                    msg
+                };
+            }
+            buf.resize(full + 1, 0);
+        }
+    }
+
+    fn failed_call(&mut self, rc: i32, call: &str) -> EnvError {
+        self.state = if rc == MAPLE_ERR_INTERNAL {
+            State::Poisoned
+        } else {
+            State::NeedsReset
+        };
+        let msg = format!("{} {call}: {}", self.who(), self.last_error());
+        code_error(rc, msg)
+    }
+
+    fn state_error(&self) -> EnvError {
+        match self.state {
+            State::Poisoned => EnvError::Plugin(format!(
+                "{}: instance unusable after an internal plugin error; create a new one",
+                self.who()
+            )),
+            _ => EnvError::InvalidArgument(format!(
+                "{}: step without a running episode (call reset first; an episode ends when terminated, truncated or after an error)",
+                self.who()
+            )),
+        }
+    }
+
+    fn non_finite(&mut self, what: &str, index: Option<usize>, value: f64, step: u32) -> EnvError {
+        self.state = State::NeedsReset;
+        let at = index.map_or(String::new(), |i| format!("[{i}]"));
+        EnvError::NonFinite(format!("{}: {what}{at} = {value} at step {step}", self.who()))
+    }
+
+    fn check_len(&self, what: &str, got: usize, want: usize) -> Result<(), EnvError> {
+        if got == want {
+            Ok(())
+        } else {
+            Err(EnvError::InvalidArgument(format!(
+                "{}: {what} buffer has {got} values, the env declares {want}",
+                self.who()
+            )))
+        }
+    }
+}
+
+impl Env for HostEnv {
+    fn spec(&self) -> &EnvSpec {
+        &self.spec
+    }
+
+    fn reset(&mut self, seed: u64, obs: &mut [f64]) -> Result<(), EnvError> {
+        if self.state == State::Poisoned {
+            return Err(self.state_error());
+        }
+        self.check_len("observation", obs.len(), self.spec.obs_dim)?;
+        // SAFETY: `raw` is a live instance used by this thread only (&mut self);
+        // obs holds obs_dim values (checked above).
+        let rc = unsafe { (self.fns.reset)(self.raw.as_ptr(), seed, obs.as_mut_ptr()) };
+        if rc != MAPLE_OK {
+            return Err(self.failed_call(rc, "reset"));
+        }
+        if let Some(i) = obs.iter().position(|v| !v.is_finite()) {
+            return Err(self.non_finite("observation", Some(i), obs[i], 0));
+        }
+        self.steps = 0;
+        self.state = State::Running;
+        Ok(())
+    }
+
+    fn step(
+        &mut self,
+        action: &[f64],
+        obs: &mut [f64],
+        reward_terms: &mut [f64],
+    ) -> Result<Step, EnvError> {
+        if self.state != State::Running {
+            return Err(self.state_error());
+        }
+        let spec = &*self.spec;
+        self.check_len("action", action.len(), spec.act_dim)?;
+        self.check_len("observation", obs.len(), spec.obs_dim)?;
+        if !reward_terms.is_empty() {
+            self.check_len("reward terms", reward_terms.len(), spec.reward_terms.len())?;
+        }
+        for (i, &a) in action.iter().enumerate() {
+            if a.is_nan() {
+                return Err(EnvError::InvalidArgument(format!(
+                    "{}: action[{i}] is NaN at step {}",
+                    self.who(),
+                    self.steps
+                )));
+            }
+            self.action[i] = a.clamp(spec.act_low[i], spec.act_high[i]);
+        }
+        let terms: &mut [f64] = if reward_terms.is_empty() {
+            &mut self.terms
+        } else {
+            reward_terms
+        };
+        let terms_ptr = if terms.is_empty() {
+            std::ptr::null_mut()
+        } else {
+            terms.as_mut_ptr()
+        };
+        let mut reward = 0.0;
+        let mut flags = 0u32;
+        // SAFETY: `raw` is live and used by this thread only; the action holds
+        // act_dim values, obs obs_dim, terms n_reward_terms (or NULL if 0), and
+        // reward/flags are writable locals.
+        let rc = unsafe {
+            (self.fns.step)(
+                self.raw.as_ptr(),
+                self.action.as_ptr(),
+                obs.as_mut_ptr(),
+                &mut reward,
+                terms_ptr,
+                &mut flags,
+            )
+        };
+        let step = self.steps;
+        if rc != MAPLE_OK {
+            return Err(self.failed_call(rc, &format!("step {step}")));
+        }
+        if let Some(i) = obs.iter().position(|v| !v.is_finite()) {
+            return Err(self.non_finite("observation", Some(i), obs[i], step));
+        }
+        if !reward.is_finite() {
+            return Err(self.non_finite("reward", None, reward, step));
+        }
+        let terms: &[f64] = if reward_terms.is_empty() {
+            &self.terms
+        } else {
+            reward_terms
+        };
+        if let Some(i) = terms.iter().position(|v| !v.is_finite()) {
+            let v = terms[i];
+            return Err(self.non_finite("reward term", Some(i), v, step));
+        }
+        self.steps += 1;
+        let terminated = flags & MAPLE_STEP_TERMINATED != 0;
+        // Gymnasium's TimeLimit: truncated at the limit, independent of terminated.
+        let truncated =
+            flags & MAPLE_STEP_TRUNCATED != 0 || self.steps >= self.spec.max_episode_steps;
+        if terminated || truncated {
+            self.state = State::NeedsReset;
+        }
+        Ok(Step {
+            reward,
+            terminated,
+            truncated,
+        })
+    }
+}
+
+impl Drop for HostEnv {
+    fn drop(&mut self) {
+        // SAFETY: `raw` came from create and is destroyed exactly once, here.
+        unsafe { (self.fns.destroy)(self.raw.as_ptr()) };
+    }
+}
