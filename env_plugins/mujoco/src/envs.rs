@@ -61,12 +61,24 @@ impl EnvKind {
     /// One line for `maple envs list`.
     pub fn description(self) -> &'static str {
         match self {
-            EnvKind::Swimmer => "Gymnasium Swimmer-v5 (3-link swimmer in viscous fluid); MAPLE task: rotor joint limits",
-            EnvKind::HalfCheetah => "Gymnasium HalfCheetah-v5 (planar cheetah, run forward); MAPLE task: back-thigh range",
-            EnvKind::Walker2d => "Gymnasium Walker2d-v5 (planar biped, walk forward); MAPLE task: left leg and right foot limits",
-            EnvKind::Ant => "Gymnasium Ant-v5 (quadruped, walk forward); MAPLE task: ankle_2 and ankle_3 upper limits",
-            EnvKind::Humanoid => "Gymnasium Humanoid-v5 (3-D humanoid, walk forward); MAPLE task: right_hip_x range",
-            EnvKind::HumanoidStandup => "Gymnasium HumanoidStandup-v5 (stand up from lying); MAPLE task: right_hip_x range",
+            EnvKind::Swimmer => {
+                "Gymnasium Swimmer-v5 (3-link swimmer in viscous fluid); MAPLE task: rotor joint limits"
+            }
+            EnvKind::HalfCheetah => {
+                "Gymnasium HalfCheetah-v5 (planar cheetah, run forward); MAPLE task: back-thigh range"
+            }
+            EnvKind::Walker2d => {
+                "Gymnasium Walker2d-v5 (planar biped, walk forward); MAPLE task: left leg and right foot limits"
+            }
+            EnvKind::Ant => {
+                "Gymnasium Ant-v5 (quadruped, walk forward); MAPLE task: ankle_2 and ankle_3 upper limits"
+            }
+            EnvKind::Humanoid => {
+                "Gymnasium Humanoid-v5 (3-D humanoid, walk forward); MAPLE task: right_hip_x range"
+            }
+            EnvKind::HumanoidStandup => {
+                "Gymnasium HumanoidStandup-v5 (stand up from lying); MAPLE task: right_hip_x range"
+            }
         }
     }
 
@@ -136,7 +148,12 @@ impl EnvKind {
         match self {
             EnvKind::Swimmer | EnvKind::HalfCheetah => &["reward_forward", "reward_ctrl"],
             EnvKind::Walker2d => &["reward_forward", "reward_ctrl", "reward_survive"],
-            EnvKind::Ant | EnvKind::Humanoid => &["reward_forward", "reward_ctrl", "reward_contact", "reward_survive"],
+            EnvKind::Ant | EnvKind::Humanoid => &[
+                "reward_forward",
+                "reward_ctrl",
+                "reward_contact",
+                "reward_survive",
+            ],
             EnvKind::HumanoidStandup => &["reward_linup", "reward_quadctrl", "reward_impact"],
         }
     }
@@ -152,9 +169,30 @@ impl EnvKind {
                 ("bthigh_upper", "bthigh", 1, 0.5, 2.95, 1.05),
             ],
             EnvKind::Walker2d => &[
-                ("thigh_left_joint_lower", "thigh_left_joint", 0, -150.0, -135.0, -150.0),
-                ("leg_left_joint_lower", "leg_left_joint", 0, -150.0, -135.0, -150.0),
-                ("foot_left_joint_lower", "foot_left_joint", 0, -70.0, -45.0, -45.0),
+                (
+                    "thigh_left_joint_lower",
+                    "thigh_left_joint",
+                    0,
+                    -150.0,
+                    -135.0,
+                    -150.0,
+                ),
+                (
+                    "leg_left_joint_lower",
+                    "leg_left_joint",
+                    0,
+                    -150.0,
+                    -135.0,
+                    -150.0,
+                ),
+                (
+                    "foot_left_joint_lower",
+                    "foot_left_joint",
+                    0,
+                    -70.0,
+                    -45.0,
+                    -45.0,
+                ),
                 ("foot_joint_upper", "foot_joint", 1, 45.0, 70.0, 45.0),
             ],
             // The model's -30 lies outside MAPLE's [-64, -55]; the ABI needs low <= default <= high,
@@ -196,13 +234,22 @@ impl EnvKind {
 /// Why cached: compiling takes milliseconds and logs a deprecation warning for
 /// half_cheetah.xml; copying a compiled model is much cheaper.
 pub(crate) fn base_model(env: EnvKind) -> Result<&'static MjModel, MujocoEnvError> {
-    static MODELS: [OnceLock<Result<MjModel, String>>; 6] =
-        [OnceLock::new(), OnceLock::new(), OnceLock::new(), OnceLock::new(), OnceLock::new(), OnceLock::new()];
+    static MODELS: [OnceLock<Result<MjModel, String>>; 6] = [
+        OnceLock::new(),
+        OnceLock::new(),
+        OnceLock::new(),
+        OnceLock::new(),
+        OnceLock::new(),
+        OnceLock::new(),
+    ];
     log_hook::ensure_installed();
     // The index is in range: ALL lists every variant.
     let i = EnvKind::ALL.iter().position(|&k| k == env).unwrap_or(0);
     MODELS[i]
-        .get_or_init(|| MjModel::from_xml_string(env.xml()).map_err(|e| format!("{}: compiling the model failed: {e}", env.id())))
+        .get_or_init(|| {
+            MjModel::from_xml_string(env.xml())
+                .map_err(|e| format!("{}: compiling the model failed: {e}", env.id()))
+        })
         .as_ref()
         .map_err(|e| MujocoEnvError::Model(e.clone()))
 }
@@ -231,7 +278,10 @@ pub struct MujocoEnv {
 
 impl std::fmt::Debug for MujocoEnv {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.debug_struct("MujocoEnv").field("kind", &self.kind).field("params", &self.params).finish()
+        f.debug_struct("MujocoEnv")
+            .field("kind", &self.kind)
+            .field("params", &self.params)
+            .finish()
     }
 }
 
@@ -245,7 +295,11 @@ impl MujocoEnv {
     /// The env of one task: `task_params` in the order of [`crate::task_spec`] for `options`
     /// (MAPLE.md's distribution when `options` is `None`). Refuses a wrong count, NaN,
     /// out-of-bounds values, a joint whose lower limit is not below its upper one, and bad options.
-    pub fn with_task(kind: EnvKind, task_params: &[f64], options: Option<&str>) -> Result<Self, MujocoEnvError> {
+    pub fn with_task(
+        kind: EnvKind,
+        task_params: &[f64],
+        options: Option<&str>,
+    ) -> Result<Self, MujocoEnvError> {
         let specs = task::parse_options(options)?.unwrap_or_else(|| kind.default_task_params());
         let mut model = base_model(kind)?.clone();
         let params = task::resolve(kind, &model, &specs)?;
@@ -258,14 +312,26 @@ impl MujocoEnv {
         Self::from_model(kind, model, params)
     }
 
-    fn from_model(kind: EnvKind, model: MjModel, params: Vec<ResolvedParam>) -> Result<Self, MujocoEnvError> {
+    fn from_model(
+        kind: EnvKind,
+        model: MjModel,
+        params: Vec<ResolvedParam>,
+    ) -> Result<Self, MujocoEnvError> {
         let dt = model.opt().timestep * kind.frame_skip() as f64;
         let model = Arc::new(model);
-        let data = MjData::try_new(model).map_err(|e| MujocoEnvError::Model(format!("{}: {e}", kind.id())))?;
+        let data = MjData::try_new(model)
+            .map_err(|e| MujocoEnvError::Model(format!("{}: {e}", kind.id())))?;
         // Gymnasium's init_qpos / init_qvel: the fresh data's state (qpos0, zero velocity).
         let init_qpos = data.qpos().to_vec();
         let init_qvel = data.qvel().to_vec();
-        Ok(Self { kind, data, init_qpos, init_qvel, dt, params })
+        Ok(Self {
+            kind,
+            data,
+            init_qpos,
+            init_qvel,
+            dt,
+            params,
+        })
     }
 
     /// Which env this is.
@@ -294,11 +360,21 @@ impl MujocoEnv {
     pub fn reset(&mut self, seed: u64, obs: &mut [f64]) -> Result<(), MujocoEnvError> {
         let c = self.kind.reset_noise_scale();
         let mut rng = SplitMix64::new(seed);
-        let qpos: Vec<f64> = self.init_qpos.iter().map(|&q| q + rng.uniform(-c, c)).collect();
+        let qpos: Vec<f64> = self
+            .init_qpos
+            .iter()
+            .map(|&q| q + rng.uniform(-c, c))
+            .collect();
         let qvel: Vec<f64> = if self.kind.gaussian_qvel_noise() {
-            self.init_qvel.iter().map(|&v| v + c * rng.standard_normal()).collect()
+            self.init_qvel
+                .iter()
+                .map(|&v| v + c * rng.standard_normal())
+                .collect()
         } else {
-            self.init_qvel.iter().map(|&v| v + rng.uniform(-c, c)).collect()
+            self.init_qvel
+                .iter()
+                .map(|&v| v + rng.uniform(-c, c))
+                .collect()
         };
         self.set_state(&qpos, &qvel)?;
         self.observe(obs)
@@ -318,7 +394,10 @@ impl MujocoEnv {
             )));
         }
         if !qpos.iter().chain(qvel).all(|x| x.is_finite()) {
-            return Err(MujocoEnvError::InvalidState(format!("{}: set_state values must be finite", self.kind.id())));
+            return Err(MujocoEnvError::InvalidState(format!(
+                "{}: set_state values must be finite",
+                self.kind.id()
+            )));
         }
         self.data.reset();
         self.data.qpos_mut().copy_from_slice(qpos);
@@ -403,7 +482,12 @@ impl MujocoEnv {
     /// Fails with [`MujocoEnvError::InvalidState`] on wrong buffer lengths and with
     /// [`MujocoEnvError::Simulation`] when the state, observation or reward is not finite
     /// (reset before stepping again).
-    pub fn step(&mut self, action: &[f64], obs: &mut [f64], reward_terms: &mut [f64]) -> Result<StepOut, MujocoEnvError> {
+    pub fn step(
+        &mut self,
+        action: &[f64],
+        obs: &mut [f64],
+        reward_terms: &mut [f64],
+    ) -> Result<StepOut, MujocoEnvError> {
         let k = self.kind;
         let nu = self.data.ctrl().len();
         if action.len() != nu || reward_terms.len() != k.reward_terms().len() {

@@ -14,7 +14,10 @@ impl From<MujocoEnvError> for PluginError {
     fn from(e: MujocoEnvError) -> Self {
         match e {
             MujocoEnvError::Simulation(_) => PluginError::simulation(e.to_string()),
-            MujocoEnvError::Model(_) => PluginError { code: MAPLE_ERR_INTERNAL, message: e.to_string() },
+            MujocoEnvError::Model(_) => PluginError {
+                code: MAPLE_ERR_INTERNAL,
+                message: e.to_string(),
+            },
             _ => PluginError::invalid(e.to_string()),
         }
     }
@@ -57,9 +60,18 @@ impl PluginEnv for Instance {
         Ok(self.env.reset(seed, obs)?)
     }
 
-    fn step(&mut self, action: &[f64], obs: &mut [f64], reward_terms: &mut [f64]) -> Result<StepOut, PluginError> {
+    fn step(
+        &mut self,
+        action: &[f64],
+        obs: &mut [f64],
+        reward_terms: &mut [f64],
+    ) -> Result<StepOut, PluginError> {
         let out = self.env.step(action, obs, reward_terms)?;
-        Ok(StepOut { reward: out.reward, terminated: out.terminated, truncated: false })
+        Ok(StepOut {
+            reward: out.reward,
+            terminated: out.terminated,
+            truncated: false,
+        })
     }
 }
 
@@ -71,7 +83,11 @@ impl Plugin for MujocoPlugin {
         EnvKind::ALL.into_iter().map(env_def).collect()
     }
 
-    fn create(index: usize, task_params: &[f64], options: Option<&str>) -> Result<Box<dyn PluginEnv>, PluginError> {
+    fn create(
+        index: usize,
+        task_params: &[f64],
+        options: Option<&str>,
+    ) -> Result<Box<dyn PluginEnv>, PluginError> {
         let kind = *EnvKind::ALL
             .get(index)
             .ok_or_else(|| PluginError::invalid(format!("no env with index {index}")))?;

@@ -18,8 +18,8 @@
 //! `target`). `default` is optional: without it, the model's own value clamped into
 //! `[low, high]`.
 
-use crate::envs::EnvKind;
 use crate::MujocoEnvError;
+use crate::envs::EnvKind;
 use mujoco_rs::prelude::{MjModel, MjtJoint, MjtObjBase};
 use serde::{Deserialize, Serialize};
 use std::collections::HashSet;
@@ -113,23 +113,33 @@ pub struct TaskSpec {
 }
 
 /// Parse the `options` string: `None` or an object with `task_params`.
-pub(crate) fn parse_options(options: Option<&str>) -> Result<Option<Vec<TaskParamSpec>>, MujocoEnvError> {
+pub(crate) fn parse_options(
+    options: Option<&str>,
+) -> Result<Option<Vec<TaskParamSpec>>, MujocoEnvError> {
     let Some(text) = options else { return Ok(None) };
     if text.trim().is_empty() {
         return Ok(None);
     }
-    let parsed: TaskOptions = serde_json::from_str(text)
-        .map_err(|e| MujocoEnvError::InvalidOptions(format!("options are not valid task-parameter JSON: {e}")))?;
+    let parsed: TaskOptions = serde_json::from_str(text).map_err(|e| {
+        MujocoEnvError::InvalidOptions(format!("options are not valid task-parameter JSON: {e}"))
+    })?;
     Ok(Some(parsed.task_params))
 }
 
-fn model_id(model: &MjModel, kind: MjtObjBase, what: &str, name: &str) -> Result<usize, MujocoEnvError> {
+fn model_id(
+    model: &MjModel,
+    kind: MjtObjBase,
+    what: &str,
+    name: &str,
+) -> Result<usize, MujocoEnvError> {
     if name.contains('\0') {
-        return Err(MujocoEnvError::InvalidOptions(format!("{what} name {name:?} contains NUL")));
+        return Err(MujocoEnvError::InvalidOptions(format!(
+            "{what} name {name:?} contains NUL"
+        )));
     }
-    model
-        .name_to_id(kind, name)
-        .ok_or_else(|| MujocoEnvError::InvalidOptions(format!("the model has no {what} named {name:?}")))
+    model.name_to_id(kind, name).ok_or_else(|| {
+        MujocoEnvError::InvalidOptions(format!("the model has no {what} named {name:?}"))
+    })
 }
 
 /// Check `specs` against `model` and resolve names to ids.
@@ -143,10 +153,16 @@ pub(crate) fn resolve(
     let mut out = Vec::with_capacity(specs.len());
     for s in specs {
         if s.name.is_empty() || s.name.contains('\0') {
-            return Err(bad(format!("task parameter name {:?} is empty or contains NUL", s.name)));
+            return Err(bad(format!(
+                "task parameter name {:?} is empty or contains NUL",
+                s.name
+            )));
         }
         if !names.insert(s.name.clone()) {
-            return Err(bad(format!("task parameter {:?} is declared twice", s.name)));
+            return Err(bad(format!(
+                "task parameter {:?} is declared twice",
+                s.name
+            )));
         }
         if !(s.low.is_finite() && s.high.is_finite() && s.low <= s.high) {
             return Err(bad(format!(
@@ -182,31 +198,49 @@ pub(crate) fn resolve(
                     to_model = std::f64::consts::PI / 180.0;
                 }
                 let side = usize::from(s.attribute == Attribute::JointRangeUpper);
-                (Target::JointRange { joint, side }, model.jnt_range()[joint][side] / to_model)
+                (
+                    Target::JointRange { joint, side },
+                    model.jnt_range()[joint][side] / to_model,
+                )
             }
             other => {
                 if s.unit.is_some() {
-                    return Err(bad(format!("task parameter {:?}: `unit` applies to joint ranges only", s.name)));
+                    return Err(bad(format!(
+                        "task parameter {:?}: `unit` applies to joint ranges only",
+                        s.name
+                    )));
                 }
                 match other {
                     Attribute::BodyMass => {
                         let body = model_id(model, MjtObjBase::mjOBJ_BODY, "body", &s.target)?;
                         if s.low <= 0.0 {
-                            return Err(bad(format!("task parameter {:?}: a mass must be > 0", s.name)));
+                            return Err(bad(format!(
+                                "task parameter {:?}: a mass must be > 0",
+                                s.name
+                            )));
                         }
                         (Target::BodyMass { body }, model.body_mass()[body])
                     }
                     Attribute::GeomFriction => {
                         let geom = model_id(model, MjtObjBase::mjOBJ_GEOM, "geom", &s.target)?;
                         if s.low < 0.0 {
-                            return Err(bad(format!("task parameter {:?}: friction must be >= 0", s.name)));
+                            return Err(bad(format!(
+                                "task parameter {:?}: friction must be >= 0",
+                                s.name
+                            )));
                         }
-                        (Target::GeomFriction { geom }, model.geom_friction()[geom][0])
+                        (
+                            Target::GeomFriction { geom },
+                            model.geom_friction()[geom][0],
+                        )
                     }
                     Attribute::DofDamping => {
                         let joint = model_id(model, MjtObjBase::mjOBJ_JOINT, "joint", &s.target)?;
                         if s.low < 0.0 {
-                            return Err(bad(format!("task parameter {:?}: damping must be >= 0", s.name)));
+                            return Err(bad(format!(
+                                "task parameter {:?}: damping must be >= 0",
+                                s.name
+                            )));
                         }
                         let start = model.jnt_dofadr()[joint] as usize;
                         let n = match model.jnt_type()[joint] {
@@ -214,21 +248,35 @@ pub(crate) fn resolve(
                             MjtJoint::mjJNT_BALL => 3,
                             _ => 1,
                         };
-                        (Target::DofDamping { dofs: start..start + n }, model.dof_damping()[start])
+                        (
+                            Target::DofDamping {
+                                dofs: start..start + n,
+                            },
+                            model.dof_damping()[start],
+                        )
                     }
                     // The outer match arm took the joint ranges.
                     Attribute::JointRangeLower | Attribute::JointRangeUpper => unreachable!(),
                 }
             }
         };
-        let default = s.default.unwrap_or_else(|| model_value.clamp(s.low, s.high));
+        let default = s
+            .default
+            .unwrap_or_else(|| model_value.clamp(s.low, s.high));
         if !(default.is_finite() && s.low <= default && default <= s.high) {
             return Err(bad(format!(
                 "task parameter {:?}: default {} is outside [{}, {}]",
                 s.name, default, s.low, s.high
             )));
         }
-        out.push(ResolvedParam { name: s.name.clone(), target, low: s.low, high: s.high, default, to_model });
+        out.push(ResolvedParam {
+            name: s.name.clone(),
+            target,
+            low: s.low,
+            high: s.high,
+            default,
+            to_model,
+        });
     }
     Ok(out)
 }
@@ -250,13 +298,24 @@ pub(crate) fn apply(
             "{} takes {} task parameters ({}), got {}",
             env.id(),
             params.len(),
-            params.iter().map(|p| p.name.as_str()).collect::<Vec<_>>().join(", "),
+            params
+                .iter()
+                .map(|p| p.name.as_str())
+                .collect::<Vec<_>>()
+                .join(", "),
             values.len()
         )));
     }
     for (p, &v) in params.iter().zip(values) {
         if v.is_nan() || !(p.low <= v && v <= p.high) {
-            return Err(bad(format!("{}: task parameter {} = {} is outside [{}, {}]", env.id(), p.name, v, p.low, p.high)));
+            return Err(bad(format!(
+                "{}: task parameter {} = {} is outside [{}, {}]",
+                env.id(),
+                p.name,
+                v,
+                p.low,
+                p.high
+            )));
         }
     }
     let near = |a: f64, b: f64| (a - b).abs() <= 1e-12 * a.abs().max(b.abs()).max(1e-300);
@@ -324,7 +383,8 @@ pub fn spec_for_options(
 
 /// [`spec_for_options`] as a struct, with a typed error.
 pub fn task_spec(env_id: &str, options: Option<&str>) -> Result<TaskSpec, MujocoEnvError> {
-    let env = EnvKind::from_id(env_id).ok_or_else(|| MujocoEnvError::UnknownEnv(env_id.to_string()))?;
+    let env =
+        EnvKind::from_id(env_id).ok_or_else(|| MujocoEnvError::UnknownEnv(env_id.to_string()))?;
     let specs = parse_options(options)?.unwrap_or_else(|| env.default_task_params());
     let model = crate::envs::base_model(env)?;
     let resolved = resolve(env, &model, &specs)?;

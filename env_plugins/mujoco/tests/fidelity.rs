@@ -11,7 +11,11 @@ const REL: f64 = 1e-6;
 const ABS: f64 = 1e-9;
 
 fn floats(v: &Value) -> Vec<f64> {
-    v.as_array().expect("array").iter().map(|x| x.as_f64().expect("number")).collect()
+    v.as_array()
+        .expect("array")
+        .iter()
+        .map(|x| x.as_f64().expect("number"))
+        .collect()
 }
 
 /// Worst deviation so far: max over values of |got - want| / max(|want|, ABS / REL).
@@ -34,7 +38,11 @@ impl Dev {
 }
 
 fn replay(kind: EnvKind, variant: &str) -> f64 {
-    let path = format!("{}/tests/fixtures/{}_{variant}.json", env!("CARGO_MANIFEST_DIR"), kind.id());
+    let path = format!(
+        "{}/tests/fixtures/{}_{variant}.json",
+        env!("CARGO_MANIFEST_DIR"),
+        kind.id()
+    );
     let text = std::fs::read_to_string(&path).unwrap_or_else(|e| panic!("{path}: {e}"));
     let fx: Value = serde_json::from_str(&text).expect("fixture JSON");
     assert_eq!(fx["env_id"], kind.id());
@@ -46,7 +54,13 @@ fn replay(kind: EnvKind, variant: &str) -> f64 {
         let values: Vec<f64> = kind
             .default_task_params()
             .iter()
-            .map(|p| given.get(&p.name).and_then(Value::as_f64).or(p.default).expect("value"))
+            .map(|p| {
+                given
+                    .get(&p.name)
+                    .and_then(Value::as_f64)
+                    .or(p.default)
+                    .expect("value")
+            })
             .collect();
         MujocoEnv::with_task(kind, &values, None).expect("create varied task")
     };
@@ -56,33 +70,59 @@ fn replay(kind: EnvKind, variant: &str) -> f64 {
             .model()
             .name_to_id(mujoco_rs::prelude::MjtObjBase::mjOBJ_JOINT, name)
             .expect("joint");
-        assert_eq!(env.model().jnt_range()[id].to_vec(), floats(range), "{variant}: jnt_range of {name}");
+        assert_eq!(
+            env.model().jnt_range()[id].to_vec(),
+            floats(range),
+            "{variant}: jnt_range of {name}"
+        );
     }
 
     let mut dev = Dev::default();
-    env.set_state(&floats(&fx["qpos"]), &floats(&fx["qvel"])).expect("set_state");
+    env.set_state(&floats(&fx["qpos"]), &floats(&fx["qvel"]))
+        .expect("set_state");
     let mut obs = vec![0.0; kind.obs_dim()];
     env.observe(&mut obs).expect("observe");
     for (i, (&g, w)) in obs.iter().zip(floats(&fx["reset_obs"])).enumerate() {
         dev.check(g, w, || format!("{variant} reset obs[{i}]"));
     }
     let names = kind.reward_terms();
-    let want_terms: Vec<Vec<f64>> = names.iter().map(|n| floats(&fx["reward_terms"][*n])).collect();
+    let want_terms: Vec<Vec<f64>> = names
+        .iter()
+        .map(|n| floats(&fx["reward_terms"][*n]))
+        .collect();
     let mut terms = vec![0.0; names.len()];
     let actions = fx["actions"].as_array().expect("actions");
     assert!(actions.len() >= 200);
     for (t, a) in actions.iter().enumerate() {
-        let out = env.step(&floats(a), &mut obs, &mut terms).unwrap_or_else(|e| panic!("step {t}: {e}"));
+        let out = env
+            .step(&floats(a), &mut obs, &mut terms)
+            .unwrap_or_else(|e| panic!("step {t}: {e}"));
         for (i, (&g, w)) in obs.iter().zip(floats(&fx["obs"][t])).enumerate() {
             dev.check(g, w, || format!("{variant} step {t} obs[{i}]"));
         }
-        dev.check(out.reward, fx["rewards"][t].as_f64().expect("reward"), || format!("{variant} step {t} reward"));
+        dev.check(
+            out.reward,
+            fx["rewards"][t].as_f64().expect("reward"),
+            || format!("{variant} step {t} reward"),
+        );
         for (k, n) in names.iter().enumerate() {
-            dev.check(terms[k], want_terms[k][t], || format!("{variant} step {t} {n}"));
+            dev.check(terms[k], want_terms[k][t], || {
+                format!("{variant} step {t} {n}")
+            });
         }
-        assert_eq!(out.terminated, fx["terminated"][t].as_bool().expect("bool"), "{variant} step {t} terminated");
+        assert_eq!(
+            out.terminated,
+            fx["terminated"][t].as_bool().expect("bool"),
+            "{variant} step {t} terminated"
+        );
     }
-    println!("{} {variant}: {} steps, max relative deviation {:.3e} at {}", kind.id(), actions.len(), dev.worst, dev.at);
+    println!(
+        "{} {variant}: {} steps, max relative deviation {:.3e} at {}",
+        kind.id(),
+        actions.len(),
+        dev.worst,
+        dev.at
+    );
     dev.worst
 }
 

@@ -20,16 +20,28 @@ fn declared_specs_match_the_compiled_models() {
         // Every default task parameter names a limited joint whose model value it is
         // (except Ant, whose model value -30° lies outside MAPLE's interval).
         for p in kind.default_task_params() {
-            let j = m.name_to_id(MjtObjBase::mjOBJ_JOINT, &p.target).expect("joint exists");
+            let j = m
+                .name_to_id(MjtObjBase::mjOBJ_JOINT, &p.target)
+                .expect("joint exists");
             assert!(m.jnt_limited()[j], "{} {} limited", kind.id(), p.target);
             let side = usize::from(p.name.ends_with("_upper"));
-            let model_value = m.jnt_range()[j][side] * if kind.angle_in_degrees() { 180.0 / std::f64::consts::PI } else { 1.0 };
+            let model_value = m.jnt_range()[j][side]
+                * if kind.angle_in_degrees() {
+                    180.0 / std::f64::consts::PI
+                } else {
+                    1.0
+                };
             let d = p.default.expect("explicit default");
             if kind == EnvKind::Ant {
                 assert!((model_value + 30.0).abs() < 1e-9);
                 assert_eq!(d, -55.0);
             } else {
-                assert!((model_value - d).abs() < 1e-9, "{} {}: model {model_value}, default {d}", kind.id(), p.name);
+                assert!(
+                    (model_value - d).abs() < 1e-9,
+                    "{} {}: model {model_value}, default {d}",
+                    kind.id(),
+                    p.name
+                );
             }
         }
     }
@@ -38,10 +50,19 @@ fn declared_specs_match_the_compiled_models() {
 #[test]
 fn default_task_params_give_the_gymnasium_model_bit_for_bit() {
     for kind in EnvKind::ALL.into_iter().filter(|&k| k != EnvKind::Ant) {
-        let defaults: Vec<f64> = kind.default_task_params().iter().filter_map(|p| p.default).collect();
+        let defaults: Vec<f64> = kind
+            .default_task_params()
+            .iter()
+            .filter_map(|p| p.default)
+            .collect();
         let a = MujocoEnv::with_task(kind, &defaults, None).expect("defaults");
         let b = MujocoEnv::new(kind).expect("plain");
-        assert_eq!(a.model().jnt_range(), b.model().jnt_range(), "{}", kind.id());
+        assert_eq!(
+            a.model().jnt_range(),
+            b.model().jnt_range(),
+            "{}",
+            kind.id()
+        );
     }
 }
 
@@ -49,7 +70,9 @@ fn default_task_params_give_the_gymnasium_model_bit_for_bit() {
 fn degrees_are_converted_and_set() {
     let env = MujocoEnv::with_task(EnvKind::Ant, &[-60.0, -58.0], None).expect("ant");
     let m = env.model();
-    let j = m.name_to_id(MjtObjBase::mjOBJ_JOINT, "ankle_2").expect("ankle_2");
+    let j = m
+        .name_to_id(MjtObjBase::mjOBJ_JOINT, "ankle_2")
+        .expect("ankle_2");
     assert_eq!(m.jnt_range()[j][1], (-60.0f64).to_radians());
 }
 
@@ -63,7 +86,14 @@ fn bad_task_params_are_refused() {
     assert!(err(MujocoEnv::with_task(hc, &[1.2, 0.9], None)).contains("must be below"));
     assert!(err(MujocoEnv::with_task(hc, &[1.0, 1.0], None)).contains("must be below"));
     assert!(MujocoEnv::with_task(hc, &[1.0, 1.1], None).is_ok());
-    assert!(err(MujocoEnv::with_task(EnvKind::Swimmer, &[-79.0, 100.0], None)).contains("outside"));
+    assert!(
+        err(MujocoEnv::with_task(
+            EnvKind::Swimmer,
+            &[-79.0, 100.0],
+            None
+        ))
+        .contains("outside")
+    );
 }
 
 const OPTIONS: &str = r#"{"task_params":[
@@ -76,8 +106,18 @@ const OPTIONS: &str = r#"{"task_params":[
 
 #[test]
 fn options_define_a_new_distribution() {
-    let (names, lows, highs, defaults) = spec_for_options("HalfCheetah-v5", Some(OPTIONS)).expect("spec");
-    assert_eq!(names, ["bshin_upper", "torso_mass", "ffoot_friction", "bthigh_damping", "fthigh_lower_deg"]);
+    let (names, lows, highs, defaults) =
+        spec_for_options("HalfCheetah-v5", Some(OPTIONS)).expect("spec");
+    assert_eq!(
+        names,
+        [
+            "bshin_upper",
+            "torso_mass",
+            "ffoot_friction",
+            "bthigh_damping",
+            "fthigh_lower_deg"
+        ]
+    );
     assert_eq!(lows, [0.5, 5.0, 0.2, 1.0, -70.0]);
     assert_eq!(highs, [1.2, 9.0, 1.0, 10.0, -40.0]);
     // Model values clamped into the bounds: bshin upper .785, fthigh lower -1 rad = -57.3°.
@@ -86,35 +126,71 @@ fn options_define_a_new_distribution() {
     assert_eq!(defaults[3], 6.0);
     assert!((defaults[4] + 57.29577951308232).abs() < 1e-9);
 
-    let env = MujocoEnv::with_task(EnvKind::HalfCheetah, &[1.0, 8.0, 0.5, 2.0, -45.0], Some(OPTIONS)).expect("create");
+    let env = MujocoEnv::with_task(
+        EnvKind::HalfCheetah,
+        &[1.0, 8.0, 0.5, 2.0, -45.0],
+        Some(OPTIONS),
+    )
+    .expect("create");
     let m = env.model();
     let id = |t, n| m.name_to_id(t, n).expect("name");
     assert_eq!(m.jnt_range()[id(MjtObjBase::mjOBJ_JOINT, "bshin")][1], 1.0);
     assert_eq!(m.body_mass()[id(MjtObjBase::mjOBJ_BODY, "torso")], 8.0);
-    assert_eq!(m.geom_friction()[id(MjtObjBase::mjOBJ_GEOM, "ffoot")][0], 0.5);
+    assert_eq!(
+        m.geom_friction()[id(MjtObjBase::mjOBJ_GEOM, "ffoot")][0],
+        0.5
+    );
     let dof = m.jnt_dofadr()[id(MjtObjBase::mjOBJ_JOINT, "bthigh")] as usize;
     assert_eq!(m.dof_damping()[dof], 2.0);
-    assert_eq!(m.jnt_range()[id(MjtObjBase::mjOBJ_JOINT, "fthigh")][0], (-45.0f64).to_radians());
+    assert_eq!(
+        m.jnt_range()[id(MjtObjBase::mjOBJ_JOINT, "fthigh")][0],
+        (-45.0f64).to_radians()
+    );
     // The default model is untouched by another instance's task.
     let plain = MujocoEnv::new(EnvKind::HalfCheetah).expect("plain");
-    assert_eq!(plain.model().jnt_range()[id(MjtObjBase::mjOBJ_JOINT, "bshin")][1], 0.785);
+    assert_eq!(
+        plain.model().jnt_range()[id(MjtObjBase::mjOBJ_JOINT, "bshin")][1],
+        0.785
+    );
 }
 
 #[test]
 fn bad_options_are_refused() {
     for (opts, needle) in [
         ("not json", "not valid"),
-        (r#"{"task_params":[{"name":"a","attribute":"joint_range_upper","target":"nope","low":0,"high":1}]}"#, "no joint named"),
-        (r#"{"task_params":[{"name":"a","attribute":"body_mass","target":"torso","low":0,"high":1}]}"#, "mass must be > 0"),
-        (r#"{"task_params":[{"name":"a","attribute":"body_mass","target":"torso","low":1,"high":2,"unit":"deg"}]}"#, "joint ranges only"),
-        (r#"{"task_params":[{"name":"a","attribute":"geom_friction","target":"ffoot","low":2,"high":1}]}"#, "low <= high"),
-        (r#"{"task_params":[{"name":"a","attribute":"colour","target":"ffoot","low":0,"high":1}]}"#, "not valid"),
-        (r#"{"task_params":[{"name":"a","attribute":"body_mass","target":"torso","low":1,"high":2,"default":3}]}"#, "outside"),
+        (
+            r#"{"task_params":[{"name":"a","attribute":"joint_range_upper","target":"nope","low":0,"high":1}]}"#,
+            "no joint named",
+        ),
+        (
+            r#"{"task_params":[{"name":"a","attribute":"body_mass","target":"torso","low":0,"high":1}]}"#,
+            "mass must be > 0",
+        ),
+        (
+            r#"{"task_params":[{"name":"a","attribute":"body_mass","target":"torso","low":1,"high":2,"unit":"deg"}]}"#,
+            "joint ranges only",
+        ),
+        (
+            r#"{"task_params":[{"name":"a","attribute":"geom_friction","target":"ffoot","low":2,"high":1}]}"#,
+            "low <= high",
+        ),
+        (
+            r#"{"task_params":[{"name":"a","attribute":"colour","target":"ffoot","low":0,"high":1}]}"#,
+            "not valid",
+        ),
+        (
+            r#"{"task_params":[{"name":"a","attribute":"body_mass","target":"torso","low":1,"high":2,"default":3}]}"#,
+            "outside",
+        ),
     ] {
         let e = spec_for_options("HalfCheetah-v5", Some(opts)).expect_err(opts);
         assert!(e.contains(needle), "{opts}: {e}");
     }
-    assert!(spec_for_options("Hopper-v5", None).expect_err("unknown").contains("unknown env"));
+    assert!(
+        spec_for_options("Hopper-v5", None)
+            .expect_err("unknown")
+            .contains("unknown env")
+    );
 }
 
 #[test]
@@ -143,24 +219,60 @@ fn the_c_table_creates_resets_and_steps() {
     // SAFETY: the entry returns a pointer to the plugin's static table.
     let t = unsafe { &*table };
     assert_eq!(t.n_envs, 6);
-    let (create, reset, step, destroy) = (t.create.unwrap(), t.reset.unwrap(), t.step.unwrap(), t.destroy.unwrap());
+    let (create, reset, step, destroy) = (
+        t.create.unwrap(),
+        t.reset.unwrap(),
+        t.step.unwrap(),
+        t.destroy.unwrap(),
+    );
     let mut env = std::ptr::null_mut();
     let mut err = [0 as std::ffi::c_char; 256];
     let params = [0.0, 1.5];
     // SAFETY: index 1 is HalfCheetah-v5 (2 task params); buffers have the declared sizes.
     unsafe {
-        assert_eq!(create(1, params.as_ptr(), 2, std::ptr::null(), &mut env, err.as_mut_ptr(), err.len()), MAPLE_OK);
+        assert_eq!(
+            create(
+                1,
+                params.as_ptr(),
+                2,
+                std::ptr::null(),
+                &mut env,
+                err.as_mut_ptr(),
+                err.len()
+            ),
+            MAPLE_OK
+        );
         let mut obs = [0.0; 17];
         assert_eq!(reset(env, 9, obs.as_mut_ptr()), MAPLE_OK);
         let (act, mut r, mut terms, mut flags) = ([0.5; 6], 0.0, [0.0; 2], 0u32);
-        assert_eq!(step(env, act.as_ptr(), obs.as_mut_ptr(), &mut r, terms.as_mut_ptr(), &mut flags), MAPLE_OK);
+        assert_eq!(
+            step(
+                env,
+                act.as_ptr(),
+                obs.as_mut_ptr(),
+                &mut r,
+                terms.as_mut_ptr(),
+                &mut flags
+            ),
+            MAPLE_OK
+        );
         assert_eq!(flags, 0);
         assert!((r - (terms[0] + terms[1])).abs() < 1e-12);
         destroy(env);
         let bad = [1.2, 0.9];
-        let code = create(1, bad.as_ptr(), 2, std::ptr::null(), &mut env, err.as_mut_ptr(), err.len());
+        let code = create(
+            1,
+            bad.as_ptr(),
+            2,
+            std::ptr::null(),
+            &mut env,
+            err.as_mut_ptr(),
+            err.len(),
+        );
         assert_eq!(code, MAPLE_ERR_INVALID_ARGUMENT);
-        let msg = std::ffi::CStr::from_ptr(err.as_ptr()).to_string_lossy().into_owned();
+        let msg = std::ffi::CStr::from_ptr(err.as_ptr())
+            .to_string_lossy()
+            .into_owned();
         assert!(msg.contains("bthigh"), "{msg}");
     }
 }
