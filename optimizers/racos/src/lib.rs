@@ -369,6 +369,69 @@ impl Classifier {
     }
 }
 
+/// SRACOS's positive update (insert sorted, pop the last) and negative update.
+fn update_sequential(replacement: Replacement, rng: &mut Rng, data: &mut Data, s: Sol) {
+    let pos = &mut data.positives;
+    // ZOOpt's binary_search: before the first if ≤ it, after the last if ≥ it,
+    // else before the first element ≥ it.
+    let at = if s.f <= pos[0].f {
+        0
+    } else if s.f >= pos[pos.len() - 1].f {
+        pos.len()
+    } else {
+        pos.partition_point(|p| p.f < s.f)
+    };
+    pos.insert(at, s);
+    // The positives had `positive_size` ≥ 1 elements before the insert.
+    let bad = pos
+        .pop()
+        .unwrap_or_else(|| unreachable!("positives are never empty"));
+    let neg = &mut data.negatives;
+    match replacement {
+        Replacement::Wr => {
+            let mut worst = 0;
+            for (i, n) in neg.iter().enumerate() {
+                if n.f > neg[worst].f {
+                    worst = i;
+                }
+            }
+            if neg[worst].f > bad.f {
+                neg[worst] = bad;
+            }
+        }
+        Replacement::Rr => {
+            let i = rng.random_range(0..neg.len());
+            neg[i] = bad;
+        }
+        Replacement::Lm => {
+            let mut best = 0;
+            for (i, n) in neg.iter().enumerate() {
+                if n.f < neg[best].f {
+                    best = i;
+                }
+            }
+            let centre = neg[best].x.clone();
+            let dist = |x: &[f64]| {
+                x.iter()
+                    .zip(&centre)
+                    .map(|(a, b)| (a - b) * (a - b))
+                    .sum::<f64>()
+            };
+            let mut far = 0;
+            let mut far_d = f64::NEG_INFINITY;
+            for (i, n) in neg.iter().enumerate() {
+                let d = dist(&n.x);
+                if d > far_d {
+                    far_d = d;
+                    far = i;
+                }
+            }
+            neg[far] = bad;
+        }
+    }
+    data.best = data.positives[0].clone();
+}
+
 impl Racos {
     /// A fresh optimizer; fails if the config is invalid.
     pub fn new(config: RacosConfig) -> Result<Self, SearchError> {
@@ -460,69 +523,6 @@ impl Racos {
             }
         }
         Some(out)
-    }
-
-    /// SRACOS's positive update (insert sorted, pop the last) and negative update.
-    fn update_sequential(&self, rng: &mut Rng, data: &mut Data, s: Sol) {
-        let pos = &mut data.positives;
-        // ZOOpt's binary_search: before the first if ≤ it, after the last if ≥ it,
-        // else before the first element ≥ it.
-        let at = if s.f <= pos[0].f {
-            0
-        } else if s.f >= pos[pos.len() - 1].f {
-            pos.len()
-        } else {
-            pos.partition_point(|p| p.f < s.f)
-        };
-        pos.insert(at, s);
-        // The positives had `positive_size` ≥ 1 elements before the insert.
-        let bad = pos
-            .pop()
-            .unwrap_or_else(|| unreachable!("positives are never empty"));
-        let neg = &mut data.negatives;
-        match self.config.replacement {
-            Replacement::Wr => {
-                let mut worst = 0;
-                for (i, n) in neg.iter().enumerate() {
-                    if n.f > neg[worst].f {
-                        worst = i;
-                    }
-                }
-                if neg[worst].f > bad.f {
-                    neg[worst] = bad;
-                }
-            }
-            Replacement::Rr => {
-                let i = rng.random_range(0..neg.len());
-                neg[i] = bad;
-            }
-            Replacement::Lm => {
-                let mut best = 0;
-                for (i, n) in neg.iter().enumerate() {
-                    if n.f < neg[best].f {
-                        best = i;
-                    }
-                }
-                let centre = neg[best].x.clone();
-                let dist = |x: &[f64]| {
-                    x.iter()
-                        .zip(&centre)
-                        .map(|(a, b)| (a - b) * (a - b))
-                        .sum::<f64>()
-                };
-                let mut far = 0;
-                let mut far_d = f64::NEG_INFINITY;
-                for (i, n) in neg.iter().enumerate() {
-                    let d = dist(&n.x);
-                    if d > far_d {
-                        far_d = d;
-                        far = i;
-                    }
-                }
-                neg[far] = bad;
-            }
-        }
-        data.best = data.positives[0].clone();
     }
 
     fn evaluate(obj: &mut dyn Objective, xs: &[Vec<f64>]) -> Result<Vec<f64>, SearchError> {
@@ -643,10 +643,10 @@ impl Optimizer for Racos {
         };
         let Some(xs) = self.draw(&mut rng, old, &mut not_distinct, count, ub) else {
             let best_cost = old.best.f;
-            let mut data = old.clone();
-            data.not_distinct = not_distinct;
+            if let Some(d) = self.data.as_mut() {
+                d.not_distinct = not_distinct;
+            }
             self.rng = rng;
-            self.data = Some(data);
             return Ok(IterReport {
                 best_cost,
                 mean_cost: best_cost,
@@ -658,13 +658,18 @@ impl Optimizer for Racos {
         };
         let costs = Self::evaluate(obj, &xs)?;
         let mean_cost = costs.iter().sum::<f64>() / costs.len() as f64;
-        let mut data = old.clone();
+        // Evaluated: from here on the state is updated in place (no copy of the sets).
+        let (mode, replacement) = (self.config.mode, self.config.replacement);
+        let (train_size, positive_size) = (self.train_size, self.positive_size);
+        let Some(data) = self.data.as_mut() else {
+            unreachable!("checked above that the sets exist")
+        };
         data.not_distinct = not_distinct;
         let new = xs.into_iter().zip(costs).map(|(x, f)| Sol { x, f });
-        match self.config.mode {
+        match mode {
             RacosMode::Sequential | RacosMode::Parallel { .. } => {
                 for s in new {
-                    self.update_sequential(&mut rng, &mut data, s);
+                    update_sequential(replacement, &mut rng, data, s);
                 }
             }
             RacosMode::Batch => {
@@ -675,8 +680,8 @@ impl Optimizer for Racos {
                     .collect();
                 all.extend(new);
                 all.sort_by(|a, b| a.f.total_cmp(&b.f));
-                all.truncate(self.train_size);
-                data.negatives = all.split_off(self.positive_size);
+                all.truncate(train_size);
+                data.negatives = all.split_off(positive_size);
                 data.positives = all;
                 data.best = data.positives[0].clone();
             }
@@ -688,7 +693,6 @@ impl Optimizer for Racos {
             converged: None,
         };
         self.rng = rng;
-        self.data = Some(data);
         Ok(report)
     }
 
