@@ -36,10 +36,10 @@ fn handler(message: &MjLogMessage) {
             MjtLogLevel::mjLOG_WARNING => "warning",
             _ => return,
         };
-        if let Ok(mut seen) = SEEN.lock() {
-            if seen.get_or_insert_with(HashSet::new).insert(text.clone()) {
-                eprintln!("maple-env-mujoco: MuJoCo {level}: {text}");
-            }
+        if let Ok(mut seen) = SEEN.lock()
+            && seen.get_or_insert_with(HashSet::new).insert(text.clone())
+        {
+            eprintln!("maple-env-mujoco: MuJoCo {level}: {text}");
         }
     });
 }

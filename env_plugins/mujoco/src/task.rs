@@ -357,7 +357,7 @@ pub(crate) fn apply(
     }
     for j in touched_joints {
         let [lo, hi] = model.jnt_range()[j];
-        if !(lo < hi) {
+        if lo >= hi || lo.is_nan() || hi.is_nan() {
             let name = model.id_to_name(MjtObjBase::mjOBJ_JOINT, j).unwrap_or("?");
             return Err(bad(format!(
                 "{}: joint {name}: the lower limit ({lo} rad) must be below the upper limit ({hi} rad)",
@@ -368,15 +368,15 @@ pub(crate) fn apply(
     Ok(mass_changed)
 }
 
+/// `(names, lows, highs, defaults)` of a task-parameter layout.
+pub type SpecTuple = (Vec<String>, Vec<f64>, Vec<f64>, Vec<f64>);
+
 /// The task-parameter spec of `env_id` under `options` (the host's spec override).
 ///
 /// Why a pure function: the host needs the names, bounds and defaults of a user-defined
 /// distribution before it creates an instance, to draw tasks from it. Fails on an unknown
 /// env id or on options `create()` would refuse.
-pub fn spec_for_options(
-    env_id: &str,
-    options: Option<&str>,
-) -> Result<(Vec<String>, Vec<f64>, Vec<f64>, Vec<f64>), String> {
+pub fn spec_for_options(env_id: &str, options: Option<&str>) -> Result<SpecTuple, String> {
     let s = task_spec(env_id, options).map_err(|e| e.to_string())?;
     Ok((s.names, s.lows, s.highs, s.defaults))
 }
@@ -387,7 +387,7 @@ pub fn task_spec(env_id: &str, options: Option<&str>) -> Result<TaskSpec, Mujoco
         EnvKind::from_id(env_id).ok_or_else(|| MujocoEnvError::UnknownEnv(env_id.to_string()))?;
     let specs = parse_options(options)?.unwrap_or_else(|| env.default_task_params());
     let model = crate::envs::base_model(env)?;
-    let resolved = resolve(env, &model, &specs)?;
+    let resolved = resolve(env, model, &specs)?;
     Ok(TaskSpec {
         names: resolved.iter().map(|p| p.name.clone()).collect(),
         lows: resolved.iter().map(|p| p.low).collect(),
