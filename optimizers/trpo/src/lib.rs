@@ -1,1 +1,969 @@
-//! maple-trpo (work in progress).
+//! maple-trpo: Trust Region Policy Optimization over maple-core's MLP policies.
+//!
+//! - J. Schulman, S. Levine, P. Moritz, M. I. Jordan, P. Abbeel, *Trust Region
+//!   Policy Optimization*, ICML 2015 (arXiv:1502.05477): the surrogate
+//!   objective under a mean-KL bound (eq. 14, the sample form of eq. 12),
+//!   solved by conjugate gradient on Fisher-vector products, a step scaled to
+//!   the bound and a backtracking line search (Appendix C).
+//! - J. Schulman, P. Moritz, S. Levine, M. I. Jordan, P. Abbeel,
+//!   *High-Dimensional Continuous Control Using Generalized Advantage
+//!   Estimation*, ICLR 2016 (arXiv:1506.02438): advantages GAE(γ, λ) (eq. 16) from the TD
+//!   residuals δᵛ of a learned value function (§3).
+//!
+//! The update follows sb3-contrib's `TRPO` (defaults in [`TrpoConfig`]); the
+//! differences are listed there. Gradients are written by hand over the flat
+//! layout of `maple_core::policy` (batched on nalgebra) and checked against
+//! finite differences in the tests.
+//!
+//! Determinism: all linear algebra is single-threaded; trajectories come
+//! from the problem, which is bit-identical across rayon thread counts; the
+//! only randomness of TRPO itself (initial weights, critic minibatch order)
+//! comes from child seeds derived from the construction seed by label and
+//! iteration. So a run, and a resumed run, is a function of its seeds alone.
+//!
+//! ```
+//! use maple_trpo::{Trpo, TrpoConfig};
+//! use maple_core::search::Optimizer;
+//! let trpo = Trpo::new(TrpoConfig { steps_per_iteration: 1024, ..TrpoConfig::default() }, 7).unwrap();
+//! assert_eq!(trpo.name(), "trpo");
+//! assert!(trpo.best().is_none()); // no policy before the first iteration
+//! ```
+#![forbid(unsafe_code)]
+
+mod gaussian;
+mod net;
+
+use maple_core::policy::{Mlp, Policy};
+use maple_core::rollout::Batch;
+use maple_core::search::{IterReport, Optimizer, Problem, SearchError, TrajectorySource};
+use maple_core::seed;
+use nalgebra::DMatrix;
+use net::{Forward, Net};
+use rand::seq::SliceRandom;
+use serde::{Deserialize, Serialize};
+use thiserror::Error;
+
+/// Every hyperparameter of TRPO. Defaults are sb3-contrib's `TRPO` defaults
+/// (the rl-zoo MuJoCo values in brackets where they differ).
+///
+/// Differences from sb3-contrib: conjugate gradient starts from 0 (baselines)
+/// instead of `1e-4·N(0, I)`; observations are normalised by the problem
+/// (ARS-style), not by a `VecNormalize` wrapper, and rewards are not scaled.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default)]
+pub struct TrpoConfig {
+    /// Minimum env steps sampled per iteration (SB3 `n_steps · n_envs`): default
+    /// 2048. Whole episodes are run, one per task per round, so a batch may be
+    /// longer.
+    pub steps_per_iteration: usize,
+    /// Discount γ: default 0.99 (zoo Swimmer: 0.9999).
+    pub gamma: f64,
+    /// GAE λ (eq. 16 of the GAE paper): default 0.95.
+    pub gae_lambda: f64,
+    /// Bound δ on the mean KL(new ‖ old): default 0.01 (zoo HalfCheetah: 0.04).
+    /// A line-search candidate is accepted iff its KL is strictly below it.
+    pub target_kl: f64,
+    /// Conjugate-gradient iterations: default 15 (zoo: 25).
+    pub cg_max_steps: usize,
+    /// Damping added to the Fisher-vector product, `(F + c I) v`: default 0.1.
+    pub cg_damping: f64,
+    /// CG stops when the squared residual `rᵀr` falls below this: default 1e-10.
+    pub cg_residual_tol: f64,
+    /// Line-search backtracking factor: step `β sᵏ` for k = 0.. : default 0.8.
+    pub line_search_shrinking_factor: f64,
+    /// Line-search tries: default 10.
+    pub line_search_max_iter: usize,
+    /// Critic Adam learning rate: default 1e-3.
+    pub critic_learning_rate: f64,
+    /// Critic Adam ε: default 1e-5 (SB3's policy optimizer setting).
+    pub critic_adam_eps: f64,
+    /// Critic Adam (β₁, β₂): default (0.9, 0.999).
+    pub critic_adam_betas: (f64, f64),
+    /// Critic epochs over the batch per iteration: default 10 (zoo: 20).
+    pub n_critic_updates: usize,
+    /// Critic minibatch size: default 128.
+    pub batch_size: usize,
+    /// Standardise advantages `(A − mean) / (std + advantage_eps)` (unbiased std,
+    /// as torch): default true.
+    pub normalize_advantage: bool,
+    /// ε of the advantage standardisation: default 1e-8.
+    pub advantage_eps: f64,
+    /// Initial state-independent log σ of every action: default 0 (σ = 1).
+    pub log_std_init: f64,
+    /// Hidden sizes of the value network (tanh MLP over the policy's input,
+    /// separate from the policy): default [64, 64].
+    pub value_hidden: Vec<usize>,
+    /// Orthogonal-init gain of hidden layers (policy and value): default √2.
+    pub hidden_gain: f64,
+    /// Orthogonal-init gain of the policy's output layer: default 0.01.
+    pub policy_head_gain: f64,
+    /// Orthogonal-init gain of the value output layer: default 1.
+    pub value_head_gain: f64,
+    /// Warm start: initial policy-mean parameters (length = the problem policy's
+    /// `n_params`). `None` (default): orthogonal init on the first iteration,
+    /// ignoring the problem's initial point.
+    pub initial: Option<Vec<f64>>,
+}
+
+impl Default for TrpoConfig {
+    fn default() -> Self {
+        Self {
+            steps_per_iteration: 2048,
+            gamma: 0.99,
+            gae_lambda: 0.95,
+            target_kl: 0.01,
+            cg_max_steps: 15,
+            cg_damping: 0.1,
+            cg_residual_tol: 1e-10,
+            line_search_shrinking_factor: 0.8,
+            line_search_max_iter: 10,
+            critic_learning_rate: 1e-3,
+            critic_adam_eps: 1e-5,
+            critic_adam_betas: (0.9, 0.999),
+            n_critic_updates: 10,
+            batch_size: 128,
+            normalize_advantage: true,
+            advantage_eps: 1e-8,
+            log_std_init: 0.0,
+            value_hidden: vec![64, 64],
+            hidden_gain: std::f64::consts::SQRT_2,
+            policy_head_gain: 0.01,
+            value_head_gain: 1.0,
+            initial: None,
+        }
+    }
+}
+
+/// An invalid [`TrpoConfig`] (found once, by [`TrpoConfig::check`]).
+#[derive(Debug, Clone, PartialEq, Error)]
+pub enum TrpoConfigError {
+    #[error("`{name}` must be {requirement}, got {value}")]
+    OutOfRange {
+        name: &'static str,
+        requirement: &'static str,
+        value: f64,
+    },
+    #[error("`value_hidden` sizes must be positive")]
+    ValueHidden,
+    #[error("`initial` has a non-finite value at {0}")]
+    NonFiniteInitial(usize),
+}
+
+impl From<TrpoConfigError> for SearchError {
+    fn from(e: TrpoConfigError) -> Self {
+        SearchError::Config {
+            optimizer: "trpo",
+            message: e.to_string(),
+        }
+    }
+}
+
+impl TrpoConfig {
+    /// Check every setting; [`Trpo::new`] calls it.
+    pub fn check(&self) -> Result<(), TrpoConfigError> {
+        let range = |name, requirement, value: f64, ok: bool| {
+            if ok && value.is_finite() {
+                Ok(())
+            } else {
+                Err(TrpoConfigError::OutOfRange {
+                    name,
+                    requirement,
+                    value,
+                })
+            }
+        };
+        let unit = |v: f64| (0.0..=1.0).contains(&v);
+        let pos = |v: f64| v > 0.0;
+        range(
+            "steps_per_iteration",
+            "≥ 1",
+            self.steps_per_iteration as f64,
+            self.steps_per_iteration >= 1,
+        )?;
+        range("gamma", "in [0, 1]", self.gamma, unit(self.gamma))?;
+        range(
+            "gae_lambda",
+            "in [0, 1]",
+            self.gae_lambda,
+            unit(self.gae_lambda),
+        )?;
+        range("target_kl", "> 0", self.target_kl, pos(self.target_kl))?;
+        range(
+            "cg_max_steps",
+            "≥ 1",
+            self.cg_max_steps as f64,
+            self.cg_max_steps >= 1,
+        )?;
+        range("cg_damping", "≥ 0", self.cg_damping, self.cg_damping >= 0.0)?;
+        range(
+            "cg_residual_tol",
+            "≥ 0",
+            self.cg_residual_tol,
+            self.cg_residual_tol >= 0.0,
+        )?;
+        let f = self.line_search_shrinking_factor;
+        range(
+            "line_search_shrinking_factor",
+            "in (0, 1)",
+            f,
+            f > 0.0 && f < 1.0,
+        )?;
+        range(
+            "line_search_max_iter",
+            "≥ 1",
+            self.line_search_max_iter as f64,
+            self.line_search_max_iter >= 1,
+        )?;
+        range(
+            "critic_learning_rate",
+            "> 0",
+            self.critic_learning_rate,
+            pos(self.critic_learning_rate),
+        )?;
+        range(
+            "critic_adam_eps",
+            "> 0",
+            self.critic_adam_eps,
+            pos(self.critic_adam_eps),
+        )?;
+        let (b1, b2) = self.critic_adam_betas;
+        range(
+            "critic_adam_betas.0",
+            "in [0, 1)",
+            b1,
+            (0.0..1.0).contains(&b1),
+        )?;
+        range(
+            "critic_adam_betas.1",
+            "in [0, 1)",
+            b2,
+            (0.0..1.0).contains(&b2),
+        )?;
+        range(
+            "batch_size",
+            "≥ 1",
+            self.batch_size as f64,
+            self.batch_size >= 1,
+        )?;
+        range(
+            "advantage_eps",
+            "≥ 0",
+            self.advantage_eps,
+            self.advantage_eps >= 0.0,
+        )?;
+        range("log_std_init", "finite", self.log_std_init, true)?;
+        range(
+            "hidden_gain",
+            "> 0",
+            self.hidden_gain,
+            pos(self.hidden_gain),
+        )?;
+        range(
+            "policy_head_gain",
+            "≥ 0",
+            self.policy_head_gain,
+            self.policy_head_gain >= 0.0,
+        )?;
+        range(
+            "value_head_gain",
+            "> 0",
+            self.value_head_gain,
+            pos(self.value_head_gain),
+        )?;
+        if self.value_hidden.contains(&0) {
+            return Err(TrpoConfigError::ValueHidden);
+        }
+        if let Some(p) = &self.initial
+            && let Some(i) = p.iter().position(|v| !v.is_finite())
+        {
+            return Err(TrpoConfigError::NonFiniteInitial(i));
+        }
+        Ok(())
+    }
+}
+
+/// Adam moments of the critic (Kingma & Ba 2015, PyTorch's update).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+struct Adam {
+    #[serde(with = "bits")]
+    m: Vec<f64>,
+    #[serde(with = "bits")]
+    v: Vec<f64>,
+    t: u64,
+}
+
+impl Adam {
+    fn new(n: usize) -> Self {
+        Self {
+            m: vec![0.0; n],
+            v: vec![0.0; n],
+            t: 0,
+        }
+    }
+
+    fn step(&mut self, params: &mut [f64], grad: &[f64], c: &TrpoConfig) {
+        let (b1, b2) = c.critic_adam_betas;
+        self.t += 1;
+        let t = self.t as i32;
+        let bc1 = 1.0 - b1.powi(t);
+        let bc2_sqrt = (1.0 - b2.powi(t)).sqrt();
+        for (((p, g), m), v) in params
+            .iter_mut()
+            .zip(grad)
+            .zip(&mut self.m)
+            .zip(&mut self.v)
+        {
+            *m = b1 * *m + (1.0 - b1) * g;
+            *v = b2 * *v + (1.0 - b2) * g * g;
+            *p -= c.critic_learning_rate / bc1 * *m / (v.sqrt() / bc2_sqrt + c.critic_adam_eps);
+        }
+    }
+}
+
+/// Everything a checkpoint carries: with the problem's own state, a resumed
+/// run continues bit-identically.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+///
+/// Floats are stored as their IEEE-754 bit patterns, so the JSON round trip
+/// is exact (and NaN-safe) whatever the float parser.
+struct TrpoState {
+    /// Completed iterations (indexes the per-iteration child seeds).
+    iteration: u64,
+    /// Layer sizes of the policy mean network.
+    policy_sizes: Vec<usize>,
+    /// Policy-mean parameters (maple-core layout).
+    #[serde(with = "bits")]
+    params: Vec<f64>,
+    /// State-independent log σ, one per action.
+    #[serde(with = "bits")]
+    log_std: Vec<f64>,
+    /// Layer sizes of the value network.
+    value_sizes: Vec<usize>,
+    #[serde(with = "bits")]
+    value_params: Vec<f64>,
+    adam: Adam,
+    /// −(mean episode return of the last batch).
+    #[serde(with = "bits_opt")]
+    last_cost: Option<f64>,
+}
+
+/// `Vec<f64>` as `Vec<u64>` bit patterns.
+mod bits {
+    use serde::{Deserialize, Deserializer, Serialize, Serializer};
+    pub fn serialize<S: Serializer>(v: &[f64], s: S) -> Result<S::Ok, S::Error> {
+        v.iter()
+            .map(|x| x.to_bits())
+            .collect::<Vec<u64>>()
+            .serialize(s)
+    }
+    pub fn deserialize<'de, D: Deserializer<'de>>(d: D) -> Result<Vec<f64>, D::Error> {
+        Ok(Vec::<u64>::deserialize(d)?
+            .into_iter()
+            .map(f64::from_bits)
+            .collect())
+    }
+}
+
+/// `Option<f64>` as an `Option<u64>` bit pattern.
+mod bits_opt {
+    use serde::{Deserialize, Deserializer, Serialize, Serializer};
+    pub fn serialize<S: Serializer>(v: &Option<f64>, s: S) -> Result<S::Ok, S::Error> {
+        v.map(f64::to_bits).serialize(s)
+    }
+    pub fn deserialize<'de, D: Deserializer<'de>>(d: D) -> Result<Option<f64>, D::Error> {
+        Ok(Option::<u64>::deserialize(d)?.map(f64::from_bits))
+    }
+}
+
+/// TRPO as an [`Optimizer`] (name `trpo`) over a problem's [`TrajectorySource`].
+///
+/// The policy is the problem's feed-forward policy (linear or tanh MLP) as the
+/// Gaussian mean, with a state-independent log σ that TRPO optimises too (it
+/// is part of the natural-gradient step, and stays internal: [`Optimizer::best`]
+/// returns the mean parameters only). The value network is TRPO's own.
+///
+/// Failure modes: [`SearchError::MissingCapability`] for a problem without
+/// trajectories; [`SearchError::Config`] for a recurrent policy, a warm start
+/// of the wrong length, or a restored state for another policy shape.
+pub struct Trpo {
+    config: TrpoConfig,
+    seed: u64,
+    state: Option<TrpoState>,
+}
+
+/// The samples of a batch as matrices, one row per step, episodes in order.
+struct Samples {
+    /// `n × input_dim`.
+    inputs: DMatrix<f64>,
+    /// `n × act_dim`.
+    actions: DMatrix<f64>,
+    rewards: Vec<f64>,
+    /// `[start, end)` per episode.
+    episodes: Vec<(usize, usize)>,
+    terminated: Vec<bool>,
+    /// `episodes × input_dim`: the input after each episode's last step.
+    final_inputs: DMatrix<f64>,
+}
+
+/// What the line search found.
+struct LineSearch {
+    accepted: bool,
+    /// Backtracking steps taken (0 = the full step).
+    steps: usize,
+    kl: f64,
+    surrogate_improvement: f64,
+}
+
+impl Trpo {
+    /// TRPO with `config` (validated here) and the run's `seed`; every random
+    /// choice of TRPO derives from it.
+    pub fn new(config: TrpoConfig, seed: u64) -> Result<Self, TrpoConfigError> {
+        config.check()?;
+        Ok(Self {
+            config,
+            seed,
+            state: None,
+        })
+    }
+
+    /// The settings.
+    pub fn config(&self) -> &TrpoConfig {
+        &self.config
+    }
+
+    /// The current log σ (empty before the first iteration).
+    pub fn log_std(&self) -> &[f64] {
+        self.state.as_ref().map_or(&[], |s| &s.log_std)
+    }
+
+    /// Completed iterations.
+    pub fn iterations(&self) -> u64 {
+        self.state.as_ref().map_or(0, |s| s.iteration)
+    }
+
+    /// One TRPO iteration on `source`, in the order of the papers:
+    /// collect → GAE → policy gradient → conjugate gradient → scaled step →
+    /// line search under the KL bound → value fit.
+    pub fn step(&mut self, source: &mut dyn TrajectorySource) -> Result<IterReport, SearchError> {
+        let policy = source.policy().clone();
+        self.ensure_initialized(&policy)?;
+        let st = self
+            .state
+            .as_ref()
+            .ok_or_else(|| SearchError::Other("uninitialised".into()))?;
+        // 1. Collect: whole Gaussian episodes `μ_θ(s) + σ ⊙ ε` over every task.
+        let batch = source.sample(&st.params, &st.log_std, self.config.steps_per_iteration)?;
+        self.update(&batch)
+    }
+
+    /// Steps 2–7 of [`Trpo::step`] on a batch sampled with the current policy.
+    pub fn update(&mut self, batch: &Batch) -> Result<IterReport, SearchError> {
+        let config = &self.config;
+        let st = self
+            .state
+            .as_mut()
+            .ok_or_else(|| SearchError::State("update before the policy was initialised".into()))?;
+        let pi = Net::new(&Mlp {
+            sizes: st.policy_sizes.clone(),
+        });
+        let vf = Net::new(&Mlp {
+            sizes: st.value_sizes.clone(),
+        });
+        let data = Samples::from_batch(batch, st.policy_sizes[0], st.log_std.len())?;
+
+        // 2. GAE (GAE paper eq. 16) with V from the current critic; time-limit
+        //    truncations bootstrap V(final input), terminations do not.
+        let values = column(vf.forward(&st.value_params, &data.inputs).output());
+        let bootstrap = column(vf.forward(&st.value_params, &data.final_inputs).output());
+        let (mut adv, returns) = gae(&data, &values, &bootstrap, config.gamma, config.gae_lambda);
+        if config.normalize_advantage {
+            normalize(&mut adv, config.advantage_eps);
+        }
+
+        // 3. Policy gradient of the surrogate L(θ) = mean(r_θ A) at θ_old (TRPO eq. 14).
+        let old = pi.forward(&st.params, &data.inputs);
+        let old_log_prob = gaussian::log_prob(old.output(), &data.actions, &st.log_std);
+        let g = policy_gradient(&pi, &st.params, &old, &data.actions, &st.log_std, &adv);
+
+        // 4. Conjugate gradient: s ≈ (F + cI)⁻¹ g (Appendix C).
+        let fisher = Fisher {
+            net: &pi,
+            params: &st.params,
+            fwd: &old,
+            log_std: &st.log_std,
+            damping: config.cg_damping,
+        };
+        let s = conjugate_gradient(
+            |v| fisher.apply(v),
+            &g,
+            config.cg_max_steps,
+            config.cg_residual_tol,
+        );
+
+        // 5. Scale to the trust region: β = √(2δ / sᵀ(F + cI)s) (Appendix C).
+        let shs = dot(&s, &fisher.apply(&s));
+        let beta = if shs > 0.0 && shs.is_finite() {
+            (2.0 * config.target_kl / shs).sqrt()
+        } else {
+            0.0
+        };
+
+        // 6. Backtracking line search under the KL bound.
+        let surrogate_old = mean(&adv);
+        let ls = line_search(
+            config,
+            LineSearchInputs {
+                net: &pi,
+                inputs: &data.inputs,
+                actions: &data.actions,
+                adv: &adv,
+                old_mu: old.output(),
+                old_log_prob: &old_log_prob,
+                surrogate_old,
+            },
+            st,
+            &s,
+            beta,
+        );
+
+        // 7. Value fit: Adam on the MSE to the GAE returns, shuffled minibatches.
+        let mut rng = seed::rng(self.seed, "trpo/critic-minibatches", st.iteration);
+        let value_loss = fit_value(config, &vf, st, &data.inputs, &returns, &mut rng);
+
+        st.iteration += 1;
+        let cost = -batch.mean_return();
+        st.last_cost = Some(cost);
+        let std = st.log_std.iter().map(|l| l.exp()).sum::<f64>() / st.log_std.len().max(1) as f64;
+        Ok(IterReport {
+            best_cost: cost,
+            mean_cost: cost,
+            metrics: vec![
+                ("losses/kl".into(), ls.kl),
+                (
+                    "losses/surrogate_improvement".into(),
+                    ls.surrogate_improvement,
+                ),
+                ("losses/value".into(), value_loss),
+                ("losses/line_search_steps".into(), ls.steps as f64),
+                (
+                    "losses/line_search_success".into(),
+                    f64::from(u8::from(ls.accepted)),
+                ),
+                ("losses/step_size".into(), beta),
+                ("charts/mean_return".into(), batch.mean_return()),
+                ("charts/episodes".into(), batch.episodes.len() as f64),
+                ("charts/steps".into(), data.rewards.len() as f64),
+                ("policy/std".into(), std),
+            ],
+            converged: None,
+        })
+    }
+
+    /// On the first iteration: the policy-mean parameters (orthogonal init or the
+    /// warm start), log σ and the value network. Checks a restored state fits `policy`.
+    fn ensure_initialized(&mut self, policy: &Policy) -> Result<(), SearchError> {
+        let mlp = policy.mlp().ok_or(SearchError::Config {
+            optimizer: "trpo",
+            message: format!(
+                "needs a feed-forward policy (linear or mlp), got {}",
+                policy.arch.name()
+            ),
+        })?;
+        if let Some(st) = &self.state {
+            if st.policy_sizes != mlp.sizes || st.log_std.len() != policy.act_dim {
+                return Err(SearchError::State(format!(
+                    "restored TRPO state is for a policy of sizes {:?}, the problem's has {:?}",
+                    st.policy_sizes, mlp.sizes
+                )));
+            }
+            return Ok(());
+        }
+        let pi = Net::new(&mlp);
+        let c = &self.config;
+        let params = match &c.initial {
+            Some(p) if p.len() == pi.n_params() => p.clone(),
+            Some(p) => {
+                return Err(SearchError::Config {
+                    optimizer: "trpo",
+                    message: format!(
+                        "`initial` has {} parameters, the policy {}",
+                        p.len(),
+                        pi.n_params()
+                    ),
+                });
+            }
+            None => {
+                let mut rng = seed::rng(self.seed, "trpo/policy-init", 0);
+                pi.orthogonal_init(c.hidden_gain, c.policy_head_gain, &mut rng)
+            }
+        };
+        let value_mlp = Mlp::new(policy.input_dim(), &c.value_hidden, 1);
+        let vf = Net::new(&value_mlp);
+        let mut rng = seed::rng(self.seed, "trpo/value-init", 0);
+        let value_params = vf.orthogonal_init(c.hidden_gain, c.value_head_gain, &mut rng);
+        self.state = Some(TrpoState {
+            iteration: 0,
+            policy_sizes: mlp.sizes,
+            params,
+            log_std: vec![c.log_std_init; policy.act_dim],
+            value_sizes: value_mlp.sizes,
+            adam: Adam::new(vf.n_params()),
+            value_params,
+            last_cost: None,
+        });
+        Ok(())
+    }
+}
+
+impl Samples {
+    fn from_batch(batch: &Batch, input_dim: usize, act_dim: usize) -> Result<Self, SearchError> {
+        if batch.input_dim != input_dim || batch.act_dim != act_dim {
+            return Err(SearchError::Other(format!(
+                "batch is for input {} / act {}, the policy has {input_dim} / {act_dim}",
+                batch.input_dim, batch.act_dim
+            )));
+        }
+        let n = batch.steps();
+        if n == 0 {
+            return Err(SearchError::Other("empty batch".into()));
+        }
+        let (mut inputs, mut actions, mut finals) = (
+            Vec::with_capacity(n * input_dim),
+            Vec::with_capacity(n * act_dim),
+            Vec::with_capacity(batch.episodes.len() * input_dim),
+        );
+        let (mut rewards, mut episodes, mut terminated) =
+            (Vec::with_capacity(n), Vec::new(), Vec::new());
+        for e in &batch.episodes {
+            let len = e.len();
+            if e.inputs.len() != len * input_dim
+                || e.actions.len() != len * act_dim
+                || e.final_input.len() != input_dim
+            {
+                return Err(SearchError::Other("malformed episode in batch".into()));
+            }
+            episodes.push((rewards.len(), rewards.len() + len));
+            inputs.extend_from_slice(&e.inputs);
+            actions.extend_from_slice(&e.actions);
+            rewards.extend_from_slice(&e.rewards);
+            finals.extend_from_slice(&e.final_input);
+            terminated.push(e.terminated);
+        }
+        Ok(Self {
+            inputs: DMatrix::from_row_slice(n, input_dim, &inputs),
+            actions: DMatrix::from_row_slice(n, act_dim, &actions),
+            rewards,
+            final_inputs: DMatrix::from_row_slice(batch.episodes.len(), input_dim, &finals),
+            episodes,
+            terminated,
+        })
+    }
+}
+
+/// GAE (GAE paper eq. 16): `δ_t = r_t + γ V(s_{t+1}) − V(s_t)` (the TD residual
+/// δᵛ of §3), `A_t = δ_t + γλ A_{t+1}`, per episode, with `V(s_T)` = 0 after a
+/// termination and the critic's value of the final input after a truncation.
+/// Returns `(A, A + V)`; the second are the critic's regression targets.
+fn gae(
+    data: &Samples,
+    values: &[f64],
+    bootstrap: &[f64],
+    gamma: f64,
+    lambda: f64,
+) -> (Vec<f64>, Vec<f64>) {
+    let mut adv = vec![0.0; values.len()];
+    for (e, &(start, end)) in data.episodes.iter().enumerate() {
+        let mut next_value = if data.terminated[e] {
+            0.0
+        } else {
+            bootstrap[e]
+        };
+        let mut lastgaelam = 0.0;
+        for t in (start..end).rev() {
+            let delta = data.rewards[t] + gamma * next_value - values[t];
+            lastgaelam = delta + gamma * lambda * lastgaelam;
+            adv[t] = lastgaelam;
+            next_value = values[t];
+        }
+    }
+    let returns = adv.iter().zip(values).map(|(a, v)| a + v).collect();
+    (adv, returns)
+}
+
+/// `(A − mean) / (std + eps)`, unbiased std (torch's default).
+fn normalize(adv: &mut [f64], eps: f64) {
+    let n = adv.len();
+    let m = mean(adv);
+    let var =
+        adv.iter().map(|a| (a - m) * (a - m)).sum::<f64>() / (n.saturating_sub(1).max(1)) as f64;
+    let sd = var.sqrt() + eps;
+    for a in adv.iter_mut() {
+        *a = (*a - m) / sd;
+    }
+}
+
+/// `g = ∇_θ mean(A · log π_θ(a|s))` at θ_old, which equals the surrogate's
+/// gradient there (TRPO eq. 14); θ = (mean parameters, log σ).
+fn policy_gradient(
+    net: &Net,
+    params: &[f64],
+    fwd: &Forward,
+    actions: &DMatrix<f64>,
+    log_std: &[f64],
+    adv: &[f64],
+) -> Vec<f64> {
+    let (d_mu, d_ls) = gaussian::weighted_log_prob_grad(fwd.output(), actions, log_std, adv);
+    let mut g = net.backward(params, fwd, &d_mu);
+    g.extend(d_ls);
+    g
+}
+
+/// The damped Fisher-vector product at θ_old, `(F + cI) v`, exactly and
+/// without second-order autodiff. For the Gaussian policy the Hessian of the
+/// mean KL at θ_old is the Fisher matrix
+/// `F = [ (1/n) Jᵀ diag(1/σ²) J , 0 ; 0 , 2I ]`, with `J` the Jacobian of the
+/// means over the batch (mean-parameter block) and `2I` the log-σ block.
+/// One forward-mode pass gives `J v`, one backward pass `Jᵀ(·)`.
+struct Fisher<'a> {
+    net: &'a Net,
+    params: &'a [f64],
+    fwd: &'a Forward,
+    log_std: &'a [f64],
+    damping: f64,
+}
+
+impl Fisher<'_> {
+    fn apply(&self, v: &[f64]) -> Vec<f64> {
+        let (v_mu, v_ls) = v.split_at(self.net.n_params());
+        let mut jv = self.net.jvp(self.params, self.fwd, v_mu);
+        let n = jv.nrows() as f64;
+        for (mut col, ls) in jv.column_iter_mut().zip(self.log_std) {
+            col *= (-2.0 * ls).exp() / n;
+        }
+        let mut out = self.net.backward(self.params, self.fwd, &jv);
+        out.extend(v_ls.iter().map(|x| 2.0 * x));
+        for (o, x) in out.iter_mut().zip(v) {
+            *o += self.damping * x;
+        }
+        out
+    }
+}
+
+/// Conjugate gradient for `A x = b` from `x = 0` (Appendix C; baselines'
+/// `cg`): at most `max_steps` iterations, stopping once `rᵀr < tol`.
+fn conjugate_gradient(
+    a: impl Fn(&[f64]) -> Vec<f64>,
+    b: &[f64],
+    max_steps: usize,
+    tol: f64,
+) -> Vec<f64> {
+    let mut x = vec![0.0; b.len()];
+    let mut r = b.to_vec();
+    let mut p = b.to_vec();
+    let mut rr = dot(&r, &r);
+    for _ in 0..max_steps {
+        if rr < tol {
+            break;
+        }
+        let ap = a(&p);
+        let pap = dot(&p, &ap);
+        if pap <= 0.0 || !pap.is_finite() {
+            break; // A is positive definite in exact arithmetic; stop on round-off trouble.
+        }
+        let alpha = rr / pap;
+        for i in 0..x.len() {
+            x[i] += alpha * p[i];
+            r[i] -= alpha * ap[i];
+        }
+        let rr_new = dot(&r, &r);
+        let beta = rr_new / rr;
+        for i in 0..p.len() {
+            p[i] = r[i] + beta * p[i];
+        }
+        rr = rr_new;
+    }
+    x
+}
+
+/// What the line search evaluates candidates on.
+struct LineSearchInputs<'a> {
+    net: &'a Net,
+    inputs: &'a DMatrix<f64>,
+    actions: &'a DMatrix<f64>,
+    adv: &'a [f64],
+    old_mu: &'a DMatrix<f64>,
+    old_log_prob: &'a [f64],
+    surrogate_old: f64,
+}
+
+/// θ = θ_old + fᵏ β s for k = 0..max_iter (SB3): accept the first candidate
+/// with mean KL(new ‖ old) < δ and a surrogate above L(θ_old) (TRPO eq. 14);
+/// if none, keep θ_old. Updates `st.params` and `st.log_std` in place.
+fn line_search(
+    config: &TrpoConfig,
+    x: LineSearchInputs<'_>,
+    st: &mut TrpoState,
+    s: &[f64],
+    beta: f64,
+) -> LineSearch {
+    let n_mu = st.params.len();
+    let (old_params, old_log_std) = (st.params.clone(), st.log_std.clone());
+    let mut coef = beta;
+    let mut steps = 0;
+    if beta > 0.0 {
+        for k in 0..config.line_search_max_iter {
+            steps = k;
+            let params: Vec<f64> = old_params
+                .iter()
+                .zip(&s[..n_mu])
+                .map(|(p, d)| p + coef * d)
+                .collect();
+            let log_std: Vec<f64> = old_log_std
+                .iter()
+                .zip(&s[n_mu..])
+                .map(|(p, d)| p + coef * d)
+                .collect();
+            let mu = x.net.forward(&params, x.inputs);
+            let lp = gaussian::log_prob(mu.output(), x.actions, &log_std);
+            let surrogate = lp
+                .iter()
+                .zip(x.old_log_prob)
+                .zip(x.adv)
+                .map(|((l, lo), a)| (l - lo).exp() * a)
+                .sum::<f64>()
+                / x.adv.len() as f64;
+            let kl = gaussian::mean_kl(mu.output(), &log_std, x.old_mu, &old_log_std);
+            let improvement = surrogate - x.surrogate_old;
+            if kl.is_finite()
+                && improvement.is_finite()
+                && kl < config.target_kl
+                && improvement > 0.0
+            {
+                st.params = params;
+                st.log_std = log_std;
+                return LineSearch {
+                    accepted: true,
+                    steps: k,
+                    kl,
+                    surrogate_improvement: improvement,
+                };
+            }
+            coef *= config.line_search_shrinking_factor;
+        }
+    }
+    LineSearch {
+        accepted: false,
+        steps,
+        kl: 0.0,
+        surrogate_improvement: 0.0,
+    }
+}
+
+/// `n_critic_updates` epochs of Adam over shuffled minibatches, loss
+/// `mean((V(s) − R)²)`; returns the mean minibatch loss.
+fn fit_value(
+    config: &TrpoConfig,
+    vf: &Net,
+    st: &mut TrpoState,
+    inputs: &DMatrix<f64>,
+    returns: &[f64],
+    rng: &mut seed::Rng,
+) -> f64 {
+    let n = returns.len();
+    let mut order: Vec<usize> = (0..n).collect();
+    let (mut total, mut count) = (0.0, 0usize);
+    for _ in 0..config.n_critic_updates {
+        order.shuffle(rng);
+        for idx in order.chunks(config.batch_size) {
+            let x = DMatrix::from_fn(idx.len(), inputs.ncols(), |r, c| inputs[(idx[r], c)]);
+            let target: Vec<f64> = idx.iter().map(|&i| returns[i]).collect();
+            let (loss, grad) = value_loss_grad(vf, &st.value_params, &x, &target);
+            st.adam.step(&mut st.value_params, &grad, config);
+            total += loss;
+            count += 1;
+        }
+    }
+    total / count.max(1) as f64
+}
+
+/// `mean((V(x) − target)²)` and its gradient with respect to the value parameters.
+fn value_loss_grad(vf: &Net, params: &[f64], x: &DMatrix<f64>, target: &[f64]) -> (f64, Vec<f64>) {
+    let fwd = vf.forward(params, x);
+    let b = target.len() as f64;
+    let mut d_out = fwd.output().clone();
+    let mut loss = 0.0;
+    for (d, t) in d_out.iter_mut().zip(target) {
+        let e = *d - t;
+        loss += e * e / b;
+        *d = 2.0 * e / b;
+    }
+    (loss, vf.backward(params, &fwd, &d_out))
+}
+
+fn column(m: &DMatrix<f64>) -> Vec<f64> {
+    m.column(0).iter().copied().collect()
+}
+
+fn dot(a: &[f64], b: &[f64]) -> f64 {
+    a.iter().zip(b).map(|(x, y)| x * y).sum()
+}
+
+fn mean(a: &[f64]) -> f64 {
+    a.iter().sum::<f64>() / a.len().max(1) as f64
+}
+
+impl Optimizer for Trpo {
+    fn name(&self) -> &'static str {
+        "trpo"
+    }
+
+    fn next_iter(&mut self, problem: &mut dyn Problem) -> Result<IterReport, SearchError> {
+        let source = problem
+            .trajectories()
+            .ok_or(SearchError::MissingCapability {
+                optimizer: "trpo",
+                needs: "a trajectory source",
+            })?;
+        self.step(source)
+    }
+
+    /// The current policy-mean parameters and −(mean return of the last batch).
+    fn best(&self) -> Option<(&[f64], f64)> {
+        let st = self.state.as_ref()?;
+        Some((&st.params, st.last_cost?))
+    }
+
+    fn save_state(&self) -> Result<serde_json::Value, SearchError> {
+        serde_json::to_value(&self.state).map_err(|e| SearchError::State(e.to_string()))
+    }
+
+    fn load_state(&mut self, state: serde_json::Value) -> Result<(), SearchError> {
+        let st: Option<TrpoState> =
+            serde_json::from_value(state).map_err(|e| SearchError::State(e.to_string()))?;
+        if let Some(s) = &st {
+            let (pi, vf) = (
+                Mlp {
+                    sizes: s.policy_sizes.clone(),
+                },
+                Mlp {
+                    sizes: s.value_sizes.clone(),
+                },
+            );
+            let ok = s.policy_sizes.len() >= 2
+                && s.value_sizes.len() >= 2
+                && pi.n_params() == s.params.len()
+                && vf.n_params() == s.value_params.len()
+                && s.adam.m.len() == s.value_params.len()
+                && s.adam.v.len() == s.value_params.len()
+                && s.log_std.len() == s.policy_sizes[s.policy_sizes.len() - 1];
+            if !ok {
+                return Err(SearchError::State("inconsistent TRPO state".into()));
+            }
+        }
+        self.state = st;
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests;

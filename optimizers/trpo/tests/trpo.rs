@@ -1,0 +1,400 @@
+//! maple-trpo end to end: learning on a tiny env, thread-count determinism,
+//! exact resume, and (ignored, release) the time of one iteration.
+
+use maple_core::env::{Env, EnvError, EnvFactory, EnvSpec, Step, TaskParamSpec};
+use maple_core::policy::{Policy, PolicyArch};
+use maple_core::problem::{PolicyProblem, PolicyProblemConfig};
+use maple_core::rollout::{Batch, Episode, Task, TaskSet};
+use maple_core::search::{
+    Budget, Executor, Optimizer, Problem, RunResult, SearchError, TrajectorySource,
+};
+use maple_core::seed;
+use maple_trpo::{Trpo, TrpoConfig};
+use rand::Rng as _;
+use std::sync::Arc;
+
+/// A point on a line that should reach its task's goal `g`: `x ← x + 0.25·clip(a)`,
+/// reward `−|x − g|`, 20 steps (truncated), terminated if it leaves [−3, 3].
+/// Observations: `obs_dim` copies of `x` (one is enough to learn; more only cost).
+struct Point {
+    spec: EnvSpec,
+    goal: f64,
+    x: f64,
+}
+
+struct PointFactory {
+    spec: EnvSpec,
+}
+
+impl PointFactory {
+    fn new(obs_dim: usize, act_dim: usize, steps: u32) -> Self {
+        Self {
+            spec: EnvSpec {
+                id: "TestPoint-v0".into(),
+                description: "1-D point to its goal".into(),
+                obs_dim,
+                act_dim,
+                act_low: vec![-1.0; act_dim],
+                act_high: vec![1.0; act_dim],
+                task_params: vec![TaskParamSpec {
+                    name: "goal".into(),
+                    low: -0.5,
+                    high: 0.5,
+                    default_value: 0.0,
+                }],
+                reward_terms: vec![],
+                max_episode_steps: steps,
+            },
+        }
+    }
+}
+
+impl EnvFactory for PointFactory {
+    fn spec(&self) -> &EnvSpec {
+        &self.spec
+    }
+    fn make(&self, task: &[f64]) -> Result<Box<dyn Env>, EnvError> {
+        Ok(Box::new(Point {
+            spec: self.spec.clone(),
+            goal: task[0],
+            x: 0.0,
+        }))
+    }
+}
+
+impl Env for Point {
+    fn spec(&self) -> &EnvSpec {
+        &self.spec
+    }
+    fn reset(&mut self, seed: u64, obs: &mut [f64]) -> Result<(), EnvError> {
+        self.x = seed::rng(seed, "x0", 0).random_range(-1.5..1.5);
+        obs.fill(self.x);
+        Ok(())
+    }
+    fn step(&mut self, action: &[f64], obs: &mut [f64], _: &mut [f64]) -> Result<Step, EnvError> {
+        self.x += 0.25 * action[0].clamp(-1.0, 1.0);
+        obs.fill(self.x);
+        Ok(Step {
+            reward: -(self.x - self.goal).abs(),
+            terminated: self.x.abs() > 3.0,
+            truncated: false, // the rollout enforces the spec's time limit
+        })
+    }
+}
+
+/// Two tasks (goals ∓0.4), the goal as the task feature.
+fn problem(arch: PolicyArch, seed_: u64) -> PolicyProblem {
+    let factory = Arc::new(PointFactory::new(1, 1, 20));
+    let tasks = [-0.4, 0.4]
+        .iter()
+        .map(|&g| Task {
+            params: vec![g],
+            feature: vec![g],
+        })
+        .collect();
+    let policy = Policy::new(arch, 1, 1, 1);
+    let initial = vec![0.0; policy.n_params()];
+    PolicyProblem::new(
+        Arc::new(TaskSet::new(factory, tasks)),
+        policy,
+        initial,
+        PolicyProblemConfig::default(),
+        seed_,
+    )
+}
+
+fn config() -> TrpoConfig {
+    TrpoConfig {
+        steps_per_iteration: 1000,
+        ..TrpoConfig::default()
+    }
+}
+
+fn mlp16() -> PolicyArch {
+    PolicyArch::Mlp {
+        hidden: vec![16, 16],
+    }
+}
+
+fn run(iterations: u64, seed_: u64) -> (RunResult, Trpo) {
+    let mut p = problem(mlp16(), seed_);
+    let mut trpo = Trpo::new(config(), seed_).unwrap();
+    let r = Executor::new(Budget::iterations(iterations))
+        .run(&mut trpo, &mut p)
+        .unwrap();
+    (r, trpo)
+}
+
+fn metric(r: &RunResult, i: usize, name: &str) -> f64 {
+    r.history[i]
+        .metrics
+        .iter()
+        .find(|(k, _)| k == name)
+        .unwrap()
+        .1
+}
+
+/// Everything in a run but the wall times.
+fn fingerprint(r: &RunResult) -> Vec<u64> {
+    let mut v: Vec<u64> = r.best_params.iter().map(|x| x.to_bits()).collect();
+    v.push(r.best_cost.to_bits());
+    for h in &r.history {
+        v.extend([h.env_steps, h.episodes, h.best_cost.to_bits()]);
+        v.extend(h.metrics.iter().map(|(_, x)| x.to_bits()));
+    }
+    v
+}
+
+#[test]
+fn learns_to_reach_the_goal() {
+    for (arch, iters) in [(mlp16(), 30), (PolicyArch::Linear, 30)] {
+        let mut p = problem(arch.clone(), 1);
+        let mut trpo = Trpo::new(config(), 1).unwrap();
+        let r = Executor::new(Budget::iterations(iters))
+            .run(&mut trpo, &mut p)
+            .unwrap();
+        let returns: Vec<f64> = (0..r.history.len())
+            .map(|i| metric(&r, i, "charts/mean_return"))
+            .collect();
+        let first = returns[..3].iter().sum::<f64>() / 3.0;
+        let last = returns[returns.len() - 3..].iter().sum::<f64>() / 3.0;
+        let std = metric(&r, r.history.len() - 1, "policy/std");
+        let eval = p.evaluate_mean_return(&r.best_params).unwrap();
+        eprintln!(
+            "{}: batch mean return {first:.2} → {last:.2}, σ {std:.3}, deterministic {eval:.2}; returns {:?}",
+            arch.name(),
+            returns
+                .iter()
+                .map(|x| (x * 10.0).round() / 10.0)
+                .collect::<Vec<_>>()
+        );
+        assert!(last > first + 4.0, "{}: {first} → {last}", arch.name());
+        assert!(std < 1.0, "σ should shrink");
+        assert!(eval > last, "the mean policy beats the noisy one");
+        for i in 0..r.history.len() {
+            assert!(metric(&r, i, "losses/kl") < 0.01);
+        }
+    }
+}
+
+#[test]
+fn identical_with_one_and_two_threads() {
+    let go = |n| {
+        rayon::ThreadPoolBuilder::new()
+            .num_threads(n)
+            .build()
+            .unwrap()
+            .install(|| {
+                let (r, t) = run(5, 3);
+                (fingerprint(&r), t.log_std().to_vec())
+            })
+    };
+    let (a, b) = (go(1), go(2));
+    assert_eq!(a.0, b.0);
+    assert_eq!(a.1, b.1);
+}
+
+#[test]
+fn resumed_run_continues_exactly() {
+    let (full, full_trpo) = run(6, 4);
+
+    let mut p = problem(mlp16(), 4);
+    let mut trpo = Trpo::new(config(), 4).unwrap();
+    Executor::new(Budget::iterations(3))
+        .run(&mut trpo, &mut p)
+        .unwrap();
+    // A checkpoint: the optimizer state through JSON text, the problem state.
+    let text = serde_json::to_string(&trpo.save_state().unwrap()).unwrap();
+    let problem_state = p.state().clone();
+    drop((trpo, p));
+
+    let mut p = problem(mlp16(), 4);
+    p.restore(problem_state);
+    let mut trpo = Trpo::new(config(), 4).unwrap();
+    trpo.load_state(serde_json::from_str(&text).unwrap())
+        .unwrap();
+    let rest = Executor::new(Budget::iterations(6))
+        .resume_after(3, 0.0)
+        .run(&mut trpo, &mut p)
+        .unwrap();
+
+    assert_eq!(rest.history.len(), 3);
+    assert_eq!(rest.best_params, full.best_params);
+    assert_eq!(rest.best_cost.to_bits(), full.best_cost.to_bits());
+    assert_eq!(rest.history[2].metrics, full.history[5].metrics);
+    assert_eq!(trpo.log_std(), full_trpo.log_std());
+    assert_eq!(trpo.save_state().unwrap(), full_trpo.save_state().unwrap());
+}
+
+#[test]
+fn warm_start_uses_the_given_parameters() {
+    let mut p = problem(PolicyArch::Linear, 5);
+    let initial = vec![-0.3, 0.2, 0.1];
+    let cfg = TrpoConfig {
+        initial: Some(initial.clone()),
+        target_kl: 1e-12, // a tiny trust region: the policy stays next to the warm start
+        ..config()
+    };
+    let mut trpo = Trpo::new(cfg, 5).unwrap();
+    trpo.next_iter(&mut p).unwrap();
+    let moved = trpo
+        .best()
+        .unwrap()
+        .0
+        .iter()
+        .zip(&initial)
+        .map(|(a, b)| (a - b).abs())
+        .fold(0.0, f64::max);
+    assert!(moved < 1e-4, "{moved}");
+
+    let cfg = TrpoConfig {
+        initial: Some(vec![0.0; 2]),
+        ..config()
+    };
+    let mut trpo = Trpo::new(cfg, 5).unwrap();
+    assert!(matches!(
+        trpo.next_iter(&mut p),
+        Err(SearchError::Config { .. })
+    ));
+}
+
+#[test]
+fn refuses_problems_without_trajectories_and_recurrent_policies() {
+    struct BlackBoxOnly;
+    impl Problem for BlackBoxOnly {
+        fn counts(&self) -> maple_core::search::Counts {
+            Default::default()
+        }
+        fn set_evaluation_limit(&mut self, _: Option<u64>) {}
+    }
+    let mut trpo = Trpo::new(config(), 0).unwrap();
+    assert!(matches!(
+        trpo.next_iter(&mut BlackBoxOnly),
+        Err(SearchError::MissingCapability {
+            optimizer: "trpo",
+            ..
+        })
+    ));
+    let mut p = problem(PolicyArch::Lstm { hidden: 4 }, 0);
+    assert!(matches!(
+        trpo.next_iter(&mut p),
+        Err(SearchError::Config { .. })
+    ));
+    assert!(trpo.best().is_none());
+}
+
+/// A source that hands out one fixed synthetic batch: times the update alone.
+struct Synthetic {
+    policy: Policy,
+    batch: Batch,
+}
+
+impl TrajectorySource for Synthetic {
+    fn policy(&self) -> &Policy {
+        &self.policy
+    }
+    fn sample(&mut self, _: &[f64], _: &[f64], _: usize) -> Result<Batch, SearchError> {
+        Ok(self.batch.clone())
+    }
+    fn evaluate_mean_return(&mut self, _: &[f64]) -> Result<f64, SearchError> {
+        Ok(0.0)
+    }
+}
+
+/// CPU time of this thread (Linux `/proc`, 10 ms ticks; NaN elsewhere): the
+/// machine may be shared, so wall time alone overstates the cost.
+fn thread_cpu_seconds() -> f64 {
+    let Ok(stat) = std::fs::read_to_string("/proc/thread-self/stat") else {
+        return f64::NAN;
+    };
+    // Fields after the `(comm)`: utime and stime are the 12th and 13th.
+    let rest = stat.rsplit(')').next().unwrap_or("");
+    let f: Vec<&str> = rest.split_whitespace().collect();
+    let tick = |i: usize| {
+        f.get(i)
+            .and_then(|v| v.parse::<f64>().ok())
+            .unwrap_or(f64::NAN)
+    };
+    (tick(11) + tick(12)) / 100.0
+}
+
+/// `cargo test --release -p maple-trpo -- --ignored --nocapture`
+#[test]
+#[ignore = "timing; run in release"]
+fn bench_iteration_2048_steps_17_64_64_6() {
+    let (obs, act) = (17, 6);
+    let policy = Policy::new(
+        PolicyArch::Mlp {
+            hidden: vec![64, 64],
+        },
+        obs,
+        0,
+        act,
+    );
+    let mut rng = seed::rng(9, "bench", 0);
+    let mut normal =
+        || -> f64 { rand_distr::Distribution::sample(&rand_distr::StandardNormal, &mut rng) };
+    let episodes = (0..2)
+        .map(|e| Episode {
+            task: 0,
+            inputs: (0..1024 * obs).map(|_| normal()).collect(),
+            actions: (0..1024 * act).map(|_| normal()).collect(),
+            rewards: (0..1024).map(|_| normal()).collect(),
+            terminated: e == 0,
+            final_input: (0..obs).map(|_| normal()).collect(),
+        })
+        .collect();
+    let mut source = Synthetic {
+        policy: policy.clone(),
+        batch: Batch {
+            input_dim: obs,
+            act_dim: act,
+            episodes,
+        },
+    };
+    let mut trpo = Trpo::new(TrpoConfig::default(), 9).unwrap();
+    trpo.step(&mut source).unwrap(); // warm-up
+    let n = 10;
+    let (t, cpu) = (std::time::Instant::now(), thread_cpu_seconds());
+    for _ in 0..n {
+        trpo.step(&mut source).unwrap();
+    }
+    let per = t.elapsed().as_secs_f64() / n as f64;
+    let per_cpu = (thread_cpu_seconds() - cpu) / n as f64;
+    eprintln!(
+        "TRPO update, 2048 steps, 17→64→64→6 (+ value 17→64→64→1, 15 CG, 10 critic epochs): \
+         {:.1} ms/iteration wall, {:.1} ms CPU (one thread); {:.1} s CPU per 1M steps",
+        per * 1e3,
+        per_cpu * 1e3,
+        per_cpu * 1e6 / 2048.0
+    );
+
+    // A whole iteration through PolicyProblem on a cheap 17-d env (sampling included).
+    let factory = Arc::new(PointFactory::new(obs, act, 1000));
+    let tasks = Arc::new(TaskSet::new(
+        factory,
+        vec![Task {
+            params: vec![0.0],
+            feature: vec![],
+        }],
+    ));
+    let mut p = PolicyProblem::new(
+        tasks,
+        policy.clone(),
+        vec![0.0; policy.n_params()],
+        PolicyProblemConfig::default(),
+        9,
+    );
+    let mut trpo = Trpo::new(TrpoConfig::default(), 9).unwrap();
+    let t = std::time::Instant::now();
+    let r = Executor::new(Budget::iterations(5))
+        .run(&mut trpo, &mut p)
+        .unwrap();
+    let per = t.elapsed().as_secs_f64() / 5.0;
+    eprintln!(
+        "whole iteration with sampling (3 × 1000-step episodes, cheap env, {} threads): {:.1} ms/iteration, {:.0} steps/iteration",
+        rayon::current_num_threads(),
+        per * 1e3,
+        r.counts.env_steps as f64 / 5.0
+    );
+}
