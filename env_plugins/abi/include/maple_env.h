@@ -103,11 +103,12 @@ typedef struct MapleEnvPlugin {
     const MapleEnvDesc *envs;    /* n_envs entries */
 
     /*
-     * Create an instance of envs[env_index] for the given task parameters
-     * (exactly n_task_params values, in the declared order). `options` is
-     * NULL or a NUL-terminated UTF-8 string whose meaning the plugin defines
-     * (e.g. a JSON task-distribution override); a plugin that takes none must
-     * refuse a non-NULL value. On success writes *out and returns MAPLE_OK.
+     * Create an instance of envs[env_index] for the given task parameters.
+     * `options` is NULL or a NUL-terminated UTF-8 string whose meaning the
+     * plugin defines (e.g. a JSON task-distribution override); a plugin that
+     * takes none must refuse a non-NULL value. With NULL options there are
+     * exactly envs[env_index].n_task_params values, in the declared order;
+     * with options, the options define how many and what they mean. On success writes *out and returns MAPLE_OK.
      * On failure writes a NUL-terminated message of at most err_len bytes
      * into err and returns an error code. Thread-safe.
      */

@@ -257,44 +257,48 @@ pub unsafe fn create_impl<P: Plugin>(
     err: *mut c_char,
     err_len: usize,
 ) -> i32 {
-    let result = catch_unwind(AssertUnwindSafe(|| -> Result<Box<Instance>, PluginError> {
-        let def = tables
-            .defs
-            .get(env_index as usize)
-            .ok_or_else(|| PluginError::invalid(format!("no env with index {env_index}")))?;
-        if n_task_params as usize != def.task_params.len() {
-            return Err(PluginError::invalid(format!(
-                "{} takes {} task parameters, got {}",
-                def.id,
-                def.task_params.len(),
-                n_task_params
-            )));
-        }
-        let params: &[f64] = if n_task_params == 0 {
-            &[]
-        } else {
-            // SAFETY: the host passes n_task_params readable values.
-            unsafe { std::slice::from_raw_parts(task_params, n_task_params as usize) }
-        };
-        let options = if options.is_null() {
-            None
-        } else {
-            // SAFETY: the host passes a NUL-terminated string.
-            let s = unsafe { CStr::from_ptr(options) };
-            Some(
-                s.to_str()
-                    .map_err(|_| PluginError::invalid("options are not UTF-8"))?,
-            )
-        };
-        let env = P::create(env_index as usize, params, options)?;
-        Ok(Box::new(Instance {
-            env,
-            last_error: String::new(),
-            obs_dim: def.obs_dim,
-            act_dim: def.act_low.len(),
-            n_terms: def.reward_terms.len(),
-        }))
-    }));
+    let result = catch_unwind(AssertUnwindSafe(
+        || -> Result<Box<Instance>, PluginError> {
+            let def = tables
+                .defs
+                .get(env_index as usize)
+                .ok_or_else(|| PluginError::invalid(format!("no env with index {env_index}")))?;
+            // With options the plugin may define its own task parameters, so only
+            // it can check their count.
+            if options.is_null() && n_task_params as usize != def.task_params.len() {
+                return Err(PluginError::invalid(format!(
+                    "{} takes {} task parameters, got {}",
+                    def.id,
+                    def.task_params.len(),
+                    n_task_params
+                )));
+            }
+            let params: &[f64] = if n_task_params == 0 {
+                &[]
+            } else {
+                // SAFETY: the host passes n_task_params readable values.
+                unsafe { std::slice::from_raw_parts(task_params, n_task_params as usize) }
+            };
+            let options = if options.is_null() {
+                None
+            } else {
+                // SAFETY: the host passes a NUL-terminated string.
+                let s = unsafe { CStr::from_ptr(options) };
+                Some(
+                    s.to_str()
+                        .map_err(|_| PluginError::invalid("options are not UTF-8"))?,
+                )
+            };
+            let env = P::create(env_index as usize, params, options)?;
+            Ok(Box::new(Instance {
+                env,
+                last_error: String::new(),
+                obs_dim: def.obs_dim,
+                act_dim: def.act_low.len(),
+                n_terms: def.reward_terms.len(),
+            }))
+        },
+    ));
     match result {
         Ok(Ok(inst)) => {
             // SAFETY: the host passes a writable out pointer.

@@ -47,7 +47,9 @@ fn c_facts() -> BTreeMap<String, i64> {
     let src = dir.join("sync.c");
     let exe = dir.join("sync");
     std::fs::write(&src, PROGRAM).expect("write the C program");
-    let include = std::path::Path::new(header_path()).parent().expect("header has a dir");
+    let include = std::path::Path::new(header_path())
+        .parent()
+        .expect("header has a dir");
     let cc = std::env::var("CC").unwrap_or_else(|_| "cc".into());
     let out = Command::new(&cc)
         .args(["-std=c11", "-Wall", "-Werror", "-I"])
@@ -101,7 +103,10 @@ fn rust_layout_matches_the_c_header() {
         ("MAPLE_ENV_ABI_MAJOR", ABI_MAJOR as i64),
         ("MAPLE_ENV_ABI_MINOR", ABI_MINOR as i64),
         ("MAPLE_OK", MAPLE_OK as i64),
-        ("MAPLE_ERR_INVALID_ARGUMENT", MAPLE_ERR_INVALID_ARGUMENT as i64),
+        (
+            "MAPLE_ERR_INVALID_ARGUMENT",
+            MAPLE_ERR_INVALID_ARGUMENT as i64,
+        ),
         ("MAPLE_ERR_SIMULATION", MAPLE_ERR_SIMULATION as i64),
         ("MAPLE_ERR_INTERNAL", MAPLE_ERR_INTERNAL as i64),
         ("MAPLE_STEP_TERMINATED", MAPLE_STEP_TERMINATED as i64),
@@ -115,7 +120,11 @@ fn rust_layout_matches_the_c_header() {
         .filter(|(k, v)| c.get(*k) != Some(v))
         .map(|(k, v)| format!("{k}: Rust {v}, C {:?}", c.get(k)))
         .collect();
-    assert!(mismatches.is_empty(), "header and Rust mirror disagree:\n{}", mismatches.join("\n"));
+    assert!(
+        mismatches.is_empty(),
+        "header and Rust mirror disagree:\n{}",
+        mismatches.join("\n")
+    );
     // Every fact the C side printed was compared (no field forgotten on the Rust side).
     let unchecked: Vec<&String> = c.keys().filter(|k| !rust.contains_key(*k)).collect();
     assert!(unchecked.is_empty(), "C facts not compared: {unchecked:?}");
