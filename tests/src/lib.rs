@@ -58,7 +58,12 @@ pub fn cdylib(lib_name: &str) -> PathBuf {
     [dir.join(&file), dir.join("deps").join(&file)]
         .into_iter()
         .find(|p| p.is_file())
-        .unwrap_or_else(|| panic!("plugin library {file} not found in {}: {BUILD_HINT}", dir.display()))
+        .unwrap_or_else(|| {
+            panic!(
+                "plugin library {file} not found in {}: {BUILD_HINT}",
+                dir.display()
+            )
+        })
 }
 
 /// A `maple` command with a clean plugin environment (no `MAPLE_PLUGIN_PATH`).

@@ -8,10 +8,18 @@ use std::process::Output;
 
 /// Exit code 1 from a handled error: not success, and not a signal or abort (134).
 fn assert_clean_failure(out: &Output, stderr: &str) {
-    assert_eq!(out.status.code(), Some(1), "expected exit 1, got {:?}; stderr:\n{stderr}", out.status);
+    assert_eq!(
+        out.status.code(),
+        Some(1),
+        "expected exit 1, got {:?}; stderr:\n{stderr}",
+        out.status
+    );
     // The error is reported once by the host (a plugin's own panic hook may print above it).
     assert!(stderr.contains("error: "), "no error message:\n{stderr}");
-    assert!(!stderr.contains("panicked at cli/") && !stderr.contains("panicked at env_plugins/host/"), "the host panicked:\n{stderr}");
+    assert!(
+        !stderr.contains("panicked at cli/") && !stderr.contains("panicked at env_plugins/host/"),
+        "the host panicked:\n{stderr}"
+    );
 }
 
 fn p(path: &Path) -> &str {
@@ -22,12 +30,24 @@ fn p(path: &Path) -> &str {
 fn list_shows_the_toy_envs_and_never_the_fixtures() {
     let (out, stdout, stderr) = run(maple(&["envs", "list"]));
     assert!(out.status.success(), "envs list failed:\n{stderr}");
-    for needle in ["PointGoal-v0", "Pendulum-v0", "goal_angle [0, 6.2832] 0", "length [0.5, 1.5] 1", "libmaple_env_toy.so"] {
-        assert!(stdout.contains(needle), "`{needle}` missing from:\n{stdout}");
+    for needle in [
+        "PointGoal-v0",
+        "Pendulum-v0",
+        "goal_angle [0, 6.2832] 0",
+        "length [0.5, 1.5] 1",
+        "libmaple_env_toy.so",
+    ] {
+        assert!(
+            stdout.contains(needle),
+            "`{needle}` missing from:\n{stdout}"
+        );
     }
     // The bad-plugin fixture sits next to the binary too but is outside the discovery pattern.
     assert!(cdylib("maple_bad_plugin_fixture").is_file());
-    assert!(!stdout.contains("BadPanic-v0"), "the fixture was auto-discovered:\n{stdout}");
+    assert!(
+        !stdout.contains("BadPanic-v0"),
+        "the fixture was auto-discovered:\n{stdout}"
+    );
 }
 
 #[test]
@@ -46,19 +66,38 @@ fn list_json_describes_each_env() {
     assert_eq!(pg["spec"]["max_episode_steps"], 50);
     assert_eq!(pg["spec"]["task_params"][0]["name"], "goal_angle");
     assert_eq!(pg["spec"]["task_params"][0]["high"], std::f64::consts::TAU);
-    assert_eq!(pg["spec"]["reward_terms"], serde_json::json!(["distance", "ctrl"]));
+    assert_eq!(
+        pg["spec"]["reward_terms"],
+        serde_json::json!(["distance", "ctrl"])
+    );
     assert_eq!(pg["plugin_name"], "maple-env-toy");
-    assert!(pg["plugin_path"].as_str().unwrap().ends_with("libmaple_env_toy.so"));
+    assert!(
+        pg["plugin_path"]
+            .as_str()
+            .unwrap()
+            .ends_with("libmaple_env_toy.so")
+    );
 }
 
 #[test]
 fn toy_envs_pass_every_check() {
     for id in ["PointGoal-v0", "Pendulum-v0"] {
         let (out, stdout, stderr) = run(maple(&["envs", "check", id]));
-        assert!(out.status.success(), "{id} failed its checks:\n{stdout}\n{stderr}");
+        assert!(
+            out.status.success(),
+            "{id} failed its checks:\n{stdout}\n{stderr}"
+        );
         assert!(!stdout.contains("FAIL"), "{stdout}");
-        for check in ["same_seed_same_trajectory", "truncation_at_limit", "action_bounds_clipped", "bad_task_params_refused"] {
-            assert!(stdout.contains(&format!("PASS {check}")), "{check} not reported:\n{stdout}");
+        for check in [
+            "same_seed_same_trajectory",
+            "truncation_at_limit",
+            "action_bounds_clipped",
+            "bad_task_params_refused",
+        ] {
+            assert!(
+                stdout.contains(&format!("PASS {check}")),
+                "{check} not reported:\n{stdout}"
+            );
         }
         assert!(stdout.contains("truncated exactly at step"), "{stdout}");
     }
@@ -66,7 +105,14 @@ fn toy_envs_pass_every_check() {
 
 #[test]
 fn check_json_is_a_report() {
-    let (out, stdout, stderr) = run(maple(&["envs", "check", "Pendulum-v0", "--json", "--seed", "7"]));
+    let (out, stdout, stderr) = run(maple(&[
+        "envs",
+        "check",
+        "Pendulum-v0",
+        "--json",
+        "--seed",
+        "7",
+    ]));
     assert!(out.status.success(), "{stderr}");
     let report: serde_json::Value = serde_json::from_str(&stdout).expect("valid JSON");
     assert_eq!(report["env_id"], "Pendulum-v0");
@@ -86,11 +132,26 @@ fn the_c_plugin_loads_and_passes_by_flag_and_by_search_path() {
     );
     let (out, stdout, stderr) = run(maple(&["envs", "list", "--plugin", p(&lib)]));
     assert!(out.status.success(), "{stderr}");
-    assert!(stdout.contains("CPointMass-v0") && stdout.contains("goal_x [-1, 1] 1"), "{stdout}");
-    assert!(stdout.contains("PointGoal-v0"), "discovered plugins are kept: {stdout}");
+    assert!(
+        stdout.contains("CPointMass-v0") && stdout.contains("goal_x [-1, 1] 1"),
+        "{stdout}"
+    );
+    assert!(
+        stdout.contains("PointGoal-v0"),
+        "discovered plugins are kept: {stdout}"
+    );
 
-    let (out, stdout, stderr) = run(maple(&["envs", "check", "CPointMass-v0", "--plugin", p(&lib)]));
-    assert!(out.status.success(), "CPointMass-v0 failed:\n{stdout}\n{stderr}");
+    let (out, stdout, stderr) = run(maple(&[
+        "envs",
+        "check",
+        "CPointMass-v0",
+        "--plugin",
+        p(&lib),
+    ]));
+    assert!(
+        out.status.success(),
+        "CPointMass-v0 failed:\n{stdout}\n{stderr}"
+    );
 
     // A directory in MAPLE_PLUGIN_PATH contributes its libmaple_env_*.so files.
     let mut cmd = maple(&["envs", "list"]);
@@ -106,12 +167,18 @@ fn a_missing_path_in_maple_plugin_path_is_an_error() {
     cmd.env("MAPLE_PLUGIN_PATH", "/nonexistent/libmaple_env_nothing.so");
     let (out, _, stderr) = run(cmd);
     assert_clean_failure(&out, &stderr);
-    assert!(stderr.contains("/nonexistent/libmaple_env_nothing.so: no such file"), "{stderr}");
+    assert!(
+        stderr.contains("/nonexistent/libmaple_env_nothing.so: no such file"),
+        "{stderr}"
+    );
 }
 
 /// `maple envs list --plugin X` fails with exit 1 and a message naming X and `problem`.
 fn assert_refused(lib: &Path, problem: &str) {
-    for args in [vec!["envs", "list", "--plugin", p(lib)], vec!["envs", "check", "PointGoal-v0", "--plugin", p(lib)]] {
+    for args in [
+        vec!["envs", "list", "--plugin", p(lib)],
+        vec!["envs", "check", "PointGoal-v0", "--plugin", p(lib)],
+    ] {
         let (out, _, stderr) = run(maple(&args));
         assert_clean_failure(&out, &stderr);
         let line = format!("plugin {}: {problem}", lib.display());
@@ -128,25 +195,45 @@ fn a_file_that_is_not_a_shared_library_is_refused() {
 #[test]
 fn a_library_without_the_entry_symbol_is_refused() {
     let dir = temp_dir();
-    let lib = compile_c_plugin("env_plugins/fixtures/bad_tables.c", dir.path(), "no_entry.so", &["VARIANT=NO_ENTRY"]);
+    let lib = compile_c_plugin(
+        "env_plugins/fixtures/bad_tables.c",
+        dir.path(),
+        "no_entry.so",
+        &["VARIANT=NO_ENTRY"],
+    );
     assert_refused(&lib, "no entry symbol `maple_env_entry`");
 }
 
 #[test]
 fn a_wrong_abi_major_is_refused() {
     let dir = temp_dir();
-    let lib = compile_c_plugin("env_plugins/fixtures/bad_tables.c", dir.path(), "major.so", &["VARIANT=WRONG_MAJOR"]);
+    let lib = compile_c_plugin(
+        "env_plugins/fixtures/bad_tables.c",
+        dir.path(),
+        "major.so",
+        &["VARIANT=WRONG_MAJOR"],
+    );
     assert_refused(&lib, "ABI major version 2, this maple speaks 1");
 }
 
 #[test]
 fn contradictory_table_sizes_are_refused() {
     let dir = temp_dir();
-    let lib = compile_c_plugin("env_plugins/fixtures/bad_tables.c", dir.path(), "sizes.so", &["VARIANT=SIZES"]);
+    let lib = compile_c_plugin(
+        "env_plugins/fixtures/bad_tables.c",
+        dir.path(),
+        "sizes.so",
+        &["VARIANT=SIZES"],
+    );
     assert_refused(&lib, "env #0: struct_size ");
     let (_, _, stderr) = run(maple(&["envs", "list", "--plugin", p(&lib)]));
     assert!(stderr.contains("differs from env_desc_size"), "{stderr}");
-    let lib = compile_c_plugin("env_plugins/fixtures/bad_tables.c", dir.path(), "small.so", &["VARIANT=SMALL_TABLE"]);
+    let lib = compile_c_plugin(
+        "env_plugins/fixtures/bad_tables.c",
+        dir.path(),
+        "small.so",
+        &["VARIANT=SMALL_TABLE"],
+    );
     assert_refused(&lib, "table_size 16 is smaller than sizeof(MapleEnvPlugin)");
 }
 
@@ -156,12 +243,30 @@ fn a_duplicate_env_id_names_both_files() {
     let src = "env_plugins/examples/c_point_mass/point_mass.c";
     let a = compile_c_plugin(src, dir.path(), "a.so", &[]);
     let b = compile_c_plugin(src, dir.path(), "b.so", &[]);
-    let (out, _, stderr) = run(maple(&["envs", "list", "--plugin", p(&a), "--plugin", p(&b)]));
+    let (out, _, stderr) = run(maple(&[
+        "envs",
+        "list",
+        "--plugin",
+        p(&a),
+        "--plugin",
+        p(&b),
+    ]));
     assert_clean_failure(&out, &stderr);
-    let msg = format!("env id `CPointMass-v0` is declared twice: by plugin {} and by plugin {}", a.display(), b.display());
+    let msg = format!(
+        "env id `CPointMass-v0` is declared twice: by plugin {} and by plugin {}",
+        a.display(),
+        b.display()
+    );
     assert!(stderr.contains(&msg), "{stderr}");
     // The same file twice is loaded once, not a duplicate.
-    let (out, _, stderr) = run(maple(&["envs", "list", "--plugin", p(&a), "--plugin", p(&a)]));
+    let (out, _, stderr) = run(maple(&[
+        "envs",
+        "list",
+        "--plugin",
+        p(&a),
+        "--plugin",
+        p(&a),
+    ]));
     assert!(out.status.success(), "{stderr}");
 }
 
@@ -169,7 +274,10 @@ fn a_duplicate_env_id_names_both_files() {
 fn unknown_env_lists_the_known_ones() {
     let (out, _, stderr) = run(maple(&["envs", "check", "NoSuchEnv-v9"]));
     assert_clean_failure(&out, &stderr);
-    assert!(stderr.contains("unknown env `NoSuchEnv-v9`") && stderr.contains("PointGoal-v0"), "{stderr}");
+    assert!(
+        stderr.contains("unknown env `NoSuchEnv-v9`") && stderr.contains("PointGoal-v0"),
+        "{stderr}"
+    );
 }
 
 /// `maple envs check ID --plugin <bad plugin>`: exit 1, naming the check, the file and `detail`.
@@ -178,8 +286,14 @@ fn assert_check_fails(id: &str, failed_check: &str, detail: &str) {
     let (out, stdout, stderr) = run(maple(&["envs", "check", id, "--plugin", p(&lib)]));
     assert_clean_failure(&out, &stderr);
     assert!(stdout.contains(&format!("FAIL {failed_check}")), "{stdout}");
-    assert!(stderr.contains(&format!("env {id} (plugin {})", lib.display())), "{stderr}");
-    assert!(stderr.contains(failed_check) && stderr.contains(detail), "`{detail}` missing:\n{stderr}");
+    assert!(
+        stderr.contains(&format!("env {id} (plugin {})", lib.display())),
+        "{stderr}"
+    );
+    assert!(
+        stderr.contains(failed_check) && stderr.contains(detail),
+        "`{detail}` missing:\n{stderr}"
+    );
 }
 
 #[test]
@@ -187,10 +301,29 @@ fn the_bad_rust_plugin_loads_but_its_envs_fail_their_checks_without_crashing() {
     let lib = cdylib("maple_bad_plugin_fixture");
     let (out, stdout, stderr) = run(maple(&["envs", "list", "--plugin", p(&lib)]));
     assert!(out.status.success(), "its declarations are valid: {stderr}");
-    assert!(stdout.contains("BadPanic-v0") && stdout.contains("BadNaN-v0"), "{stdout}");
+    assert!(
+        stdout.contains("BadPanic-v0") && stdout.contains("BadNaN-v0"),
+        "{stdout}"
+    );
 
-    assert_check_fails("BadPanic-v0", "same_seed_same_trajectory", "step 2: plugin panicked: deliberate panic in step 2");
-    assert_check_fails("BadError-v0", "same_seed_same_trajectory", "simulation failed: BadError-v0");
-    assert_check_fails("BadError-v0", "truncation_at_limit", "deliberate simulation failure in step 2");
-    assert_check_fails("BadNaN-v0", "same_seed_same_trajectory", "observation[0] = NaN at step 2");
+    assert_check_fails(
+        "BadPanic-v0",
+        "same_seed_same_trajectory",
+        "step 2: plugin panicked: deliberate panic in step 2",
+    );
+    assert_check_fails(
+        "BadError-v0",
+        "same_seed_same_trajectory",
+        "simulation failed: BadError-v0",
+    );
+    assert_check_fails(
+        "BadError-v0",
+        "truncation_at_limit",
+        "deliberate simulation failure in step 2",
+    );
+    assert_check_fails(
+        "BadNaN-v0",
+        "same_seed_same_trajectory",
+        "observation[0] = NaN at step 2",
+    );
 }

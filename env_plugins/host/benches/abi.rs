@@ -119,23 +119,34 @@ fn measure(reg: &Registry, label: &str, options: Option<&str>, steps: u64, runs:
 
 fn main() {
     let full = std::env::args().any(|a| a == "--bench");
-    let (runs, light_steps, heavy_steps) = if full { (7, 2_000_000, 25_000) } else { (1, 10_000, 100) };
+    let (runs, light_steps, heavy_steps) = if full {
+        (11, 2_000_000, 20_000)
+    } else {
+        (1, 10_000, 100)
+    };
     let mut reg = Registry::new();
     reg.add_path(&toy_lib()).expect("load the toy plugin");
 
-    // Calibrate `work` so one direct step takes about 20 µs.
-    let target = 20e-6;
-    let probe = 2_000u32;
-    let mut env = PointGoal::new(&[GOAL_ANGLE], Some(&format!("work={probe}"))).expect("probe env");
-    let per_step = median((0..3).map(|_| run_direct(&mut env, 500) / 500.0).collect());
-    let work = ((f64::from(probe) * target / per_step).round() as u32).max(1);
+    // A fixed amount of dummy work per step (~20 µs on an idle 2020s x86 core);
+    // the table reports the measured direct step time, so no calibration noise.
+    let work = 1500u32;
 
     let rows = [
         measure(&reg, "toy step", None, light_steps, runs),
-        measure(&reg, &format!("~20 µs step (work={work})"), Some(&format!("work={work}")), heavy_steps, runs),
+        measure(
+            &reg,
+            &format!("~20 µs step (work={work})"),
+            Some(&format!("work={work}")),
+            heavy_steps,
+            runs,
+        ),
     ];
+    println!("(heavy direct step: {:.1} µs)", 1e6 / rows[1].direct);
     println!("ABI overhead, PointGoal-v0, one thread, median of {runs} run(s)");
-    println!("{:<28} {:>14} {:>14} {:>12} {:>16}", "step", "direct st/s", "host st/s", "host/direct", "overhead ns/st");
+    println!(
+        "{:<28} {:>14} {:>14} {:>12} {:>16}",
+        "step", "direct st/s", "host st/s", "host/direct", "overhead ns/st"
+    );
     for r in &rows {
         let overhead_ns = (1.0 / r.host - 1.0 / r.direct) * 1e9;
         println!(

@@ -69,7 +69,9 @@ pub fn check_env(factory: &dyn EnvFactory, config: &CheckConfig) -> CheckReport 
     };
     let checks: [(&'static str, &dyn Fn() -> Outcome); 12] = [
         ("spec", &|| c.spec()),
-        ("create_default", &|| c.create_at("default", defaults(&spec))),
+        ("create_default", &|| {
+            c.create_at("default", defaults(&spec))
+        }),
         ("create_low", &|| {
             c.create_at("low", spec.task_params.iter().map(|p| p.low).collect())
         }),
@@ -165,7 +167,8 @@ impl Checker<'_> {
         let mut obs = vec![f64::NAN; s.obs_dim];
         let mut act = vec![0.0; s.act_dim];
         let mut terms = vec![f64::NAN; s.reward_terms.len()];
-        env.reset(seed, &mut obs).map_err(|e| format!("reset({seed}): {e}"))?;
+        env.reset(seed, &mut obs)
+            .map_err(|e| format!("reset({seed}): {e}"))?;
         let mut bits: Vec<u64> = obs.iter().map(|v| v.to_bits()).collect();
         let mut t = Trajectory {
             bits: Vec::new(),
@@ -182,8 +185,16 @@ impl Checker<'_> {
             bits.extend(obs.iter().map(|v| v.to_bits()));
             bits.push(step.reward.to_bits());
             bits.extend(terms.iter().map(|v| v.to_bits()));
-            if let Some(v) = obs.iter().chain(&terms).chain([&step.reward]).find(|v| !v.is_finite()) {
-                return Err(format!("non-finite value {v} at step {} passed through", t.steps - 1));
+            if let Some(v) = obs
+                .iter()
+                .chain(&terms)
+                .chain([&step.reward])
+                .find(|v| !v.is_finite())
+            {
+                return Err(format!(
+                    "non-finite value {v} at step {} passed through",
+                    t.steps - 1
+                ));
             }
             if step.done() {
                 t.terminated = step.terminated;
@@ -214,7 +225,10 @@ impl Checker<'_> {
         let s = self.spec;
         let mut problems = Vec::new();
         if s.obs_dim == 0 || s.act_dim == 0 {
-            problems.push(format!("obs_dim {} / act_dim {} must be >= 1", s.obs_dim, s.act_dim));
+            problems.push(format!(
+                "obs_dim {} / act_dim {} must be >= 1",
+                s.obs_dim, s.act_dim
+            ));
         }
         if s.act_low.len() != s.act_dim || s.act_high.len() != s.act_dim {
             problems.push("action bounds do not have act_dim values".into());
@@ -225,8 +239,11 @@ impl Checker<'_> {
             }
         }
         for p in &s.task_params {
-            if !(p.low.is_finite() && p.high.is_finite() && p.default_value.is_finite())
-                || !(p.low <= p.default_value && p.default_value <= p.high)
+            if !(p.low.is_finite()
+                && p.high.is_finite()
+                && p.default_value.is_finite()
+                && p.low <= p.default_value
+                && p.default_value <= p.high)
             {
                 problems.push(format!("task parameter `{}` bounds", p.name));
             }
@@ -264,7 +281,10 @@ impl Checker<'_> {
         let mut cases: Vec<(String, Vec<f64>)> = Vec::new();
         let mut longer = d.clone();
         longer.push(0.0);
-        cases.push((format!("{} values instead of {}", longer.len(), d.len()), longer));
+        cases.push((
+            format!("{} values instead of {}", longer.len(), d.len()),
+            longer,
+        ));
         for (i, p) in self.spec.task_params.iter().enumerate() {
             let span = (p.high - p.low).abs().max(1.0);
             for (what, v) in [
@@ -289,7 +309,10 @@ impl Checker<'_> {
                 }
             }
         }
-        Ok(format!("{} bad task parameter vectors refused", cases.len()))
+        Ok(format!(
+            "{} bad task parameter vectors refused",
+            cases.len()
+        ))
     }
 
     fn reset(&self) -> Outcome {
@@ -304,8 +327,14 @@ impl Checker<'_> {
         let mut again = vec![f64::NAN; self.spec.obs_dim];
         env.reset(self.config.seed, &mut again)
             .map_err(|e| format!("second reset: {e}"))?;
-        if obs.iter().zip(&again).any(|(a, b)| a.to_bits() != b.to_bits()) {
-            return Err(format!("reset with the same seed gave {obs:?}, then {again:?}"));
+        if obs
+            .iter()
+            .zip(&again)
+            .any(|(a, b)| a.to_bits() != b.to_bits())
+        {
+            return Err(format!(
+                "reset with the same seed gave {obs:?}, then {again:?}"
+            ));
         }
         Ok(format!("{} finite values, repeatable", obs.len()))
     }
@@ -314,12 +343,25 @@ impl Checker<'_> {
         let s = self.spec;
         let mut env = self.make()?;
         let mut obs = vec![f64::NAN; s.obs_dim];
-        let mid: Vec<f64> = s.act_low.iter().zip(&s.act_high).map(|(l, h)| 0.5 * (l + h)).collect();
+        let mid: Vec<f64> = s
+            .act_low
+            .iter()
+            .zip(&s.act_high)
+            .map(|(l, h)| 0.5 * (l + h))
+            .collect();
         let mut terms = vec![f64::NAN; s.reward_terms.len()];
-        env.reset(self.config.seed, &mut obs).map_err(|e| format!("reset: {e}"))?;
+        env.reset(self.config.seed, &mut obs)
+            .map_err(|e| format!("reset: {e}"))?;
         obs.fill(f64::NAN);
-        let st = env.step(&mid, &mut obs, &mut terms).map_err(|e| format!("step 0: {e}"))?;
-        if let Some(v) = obs.iter().chain(&terms).chain([&st.reward]).find(|v| !v.is_finite()) {
+        let st = env
+            .step(&mid, &mut obs, &mut terms)
+            .map_err(|e| format!("step 0: {e}"))?;
+        if let Some(v) = obs
+            .iter()
+            .chain(&terms)
+            .chain([&st.reward])
+            .find(|v| !v.is_finite())
+        {
             return Err(format!("step 0 produced the non-finite value {v}"));
         }
         if !st.done() {
@@ -339,12 +381,17 @@ impl Checker<'_> {
         let mut fresh = self.make()?;
         let c = self.rollout(&mut *fresh, seed, limit, &mut self.random_actions(seed))?;
         if a != b {
-            return Err(format!("two episodes from seed {seed} on one instance differ"));
+            return Err(format!(
+                "two episodes from seed {seed} on one instance differ"
+            ));
         }
         if a != c {
             return Err(format!("episodes from seed {seed} on two instances differ"));
         }
-        Ok(format!("{} steps bit-identical, on one and on two instances", a.steps))
+        Ok(format!(
+            "{} steps bit-identical, on one and on two instances",
+            a.steps
+        ))
     }
 
     fn other_seed(&self) -> Outcome {
@@ -365,7 +412,10 @@ impl Checker<'_> {
     fn truncation(&self) -> Outcome {
         let max = self.spec.max_episode_steps;
         if max > self.config.max_steps {
-            return Ok(format!("not exercised: the limit {max} exceeds {} steps", self.config.max_steps));
+            return Ok(format!(
+                "not exercised: the limit {max} exceeds {} steps",
+                self.config.max_steps
+            ));
         }
         let mut env = self.make()?;
         let mut early = Vec::new();
@@ -374,17 +424,25 @@ impl Checker<'_> {
             // One step past the limit, to see a missing truncation.
             let t = self.rollout(&mut *env, seed, max + 1, &mut self.random_actions(seed))?;
             if t.truncated && t.steps != max {
-                return Err(format!("truncated at step {} of {max} (seed {seed})", t.steps));
+                return Err(format!(
+                    "truncated at step {} of {max} (seed {seed})",
+                    t.steps
+                ));
             }
             if !t.terminated && !t.truncated {
-                return Err(format!("not truncated after {} steps, the limit is {max}", t.steps));
+                return Err(format!(
+                    "not truncated after {} steps, the limit is {max}",
+                    t.steps
+                ));
             }
             if t.truncated {
                 return Ok(format!("truncated exactly at step {max}"));
             }
             early.push(t.steps);
         }
-        Ok(format!("not exercised: episodes terminated before the limit {max} (at steps {early:?})"))
+        Ok(format!(
+            "not exercised: episodes terminated before the limit {max} (at steps {early:?})"
+        ))
     }
 
     fn action_bounds(&self) -> Outcome {
@@ -395,12 +453,19 @@ impl Checker<'_> {
         // Alternate between the two corners of the action box.
         let mut at = |t: u32, a: &mut [f64]| {
             for (i, v) in a.iter_mut().enumerate() {
-                *v = if (t as usize + i) % 2 == 0 { s.act_low[i] } else { s.act_high[i] };
+                *v = if (t as usize + i).is_multiple_of(2) {
+                    s.act_low[i]
+                } else {
+                    s.act_high[i]
+                };
             }
         };
         let reference = self.rollout(&mut *env, seed, steps, &mut at)?;
-        let beyond_cases: [(&str, fn(f64, f64) -> (f64, f64)); 3] = [
-            ("10 widths beyond", |lo, hi| (lo - 10.0 * (hi - lo), hi + 10.0 * (hi - lo))),
+        type Widen = fn(f64, f64) -> (f64, f64);
+        let beyond_cases: [(&str, Widen); 3] = [
+            ("10 widths beyond", |lo, hi| {
+                (lo - 10.0 * (hi - lo), hi + 10.0 * (hi - lo))
+            }),
             ("±f64::MAX", |_, _| (-f64::MAX, f64::MAX)),
             ("±inf", |_, _| (f64::NEG_INFINITY, f64::INFINITY)),
         ];
@@ -408,7 +473,11 @@ impl Checker<'_> {
             let mut beyond = |t: u32, a: &mut [f64]| {
                 for (i, v) in a.iter_mut().enumerate() {
                     let (lo, hi) = far(s.act_low[i], s.act_high[i]);
-                    *v = if (t as usize + i) % 2 == 0 { lo } else { hi };
+                    *v = if (t as usize + i).is_multiple_of(2) {
+                        lo
+                    } else {
+                        hi
+                    };
                 }
             };
             let t = self
@@ -420,13 +489,16 @@ impl Checker<'_> {
                 ));
             }
         }
-        Ok(format!("{steps} steps at the bounds equal the same steps beyond them (clipped)"))
+        Ok(format!(
+            "{steps} steps at the bounds equal the same steps beyond them (clipped)"
+        ))
     }
 
     fn nan_action(&self) -> Outcome {
         let mut env = self.make()?;
         let mut obs = vec![0.0; self.spec.obs_dim];
-        env.reset(self.config.seed, &mut obs).map_err(|e| format!("reset: {e}"))?;
+        env.reset(self.config.seed, &mut obs)
+            .map_err(|e| format!("reset: {e}"))?;
         let act = vec![f64::NAN; self.spec.act_dim];
         match env.step(&act, &mut obs, &mut []) {
             Ok(_) => Err("a NaN action was accepted".into()),

@@ -222,12 +222,15 @@ impl HostEnv {
         let mut buf = vec![0 as c_char; 512];
         loop {
             // SAFETY: `raw` is a live instance; `buf` holds buf.len() bytes.
-            let full = unsafe { (self.fns.last_error)(self.raw.as_ptr(), buf.as_mut_ptr(), buf.len()) };
+            let full =
+                unsafe { (self.fns.last_error)(self.raw.as_ptr(), buf.as_mut_ptr(), buf.len()) };
             if full < buf.len() || buf.len() >= 1 << 16 {
                 let last = buf.len() - 1;
                 buf[last] = 0;
                 // SAFETY: NUL-terminated (forced above), owned by us.
-                let msg = unsafe { CStr::from_ptr(buf.as_ptr()) }.to_string_lossy().into_owned();
+                let msg = unsafe { CStr::from_ptr(buf.as_ptr()) }
+                    .to_string_lossy()
+                    .into_owned();
                 return if msg.is_empty() {
                     "(the plugin gave no message)".into()
                 } else {
@@ -264,7 +267,10 @@ impl HostEnv {
     fn non_finite(&mut self, what: &str, index: Option<usize>, value: f64, step: u32) -> EnvError {
         self.state = State::NeedsReset;
         let at = index.map_or(String::new(), |i| format!("[{i}]"));
-        EnvError::NonFinite(format!("{}: {what}{at} = {value} at step {step}", self.who()))
+        EnvError::NonFinite(format!(
+            "{}: {what}{at} = {value} at step {step}",
+            self.who()
+        ))
     }
 
     fn check_len(&self, what: &str, got: usize, want: usize) -> Result<(), EnvError> {

@@ -32,4 +32,7 @@ pub use check::{CheckConfig, CheckReport, CheckResult, check_env};
 pub use env::{HostEnv, HostFactory};
 pub use error::HostError;
 pub use load::LoadedPlugin;
-pub use registry::{DISCOVERY_PREFIX, EnvEntry, PLUGIN_PATH_VAR, Registry, discovery_suffix, matches_discovery_pattern};
+pub use registry::{
+    DISCOVERY_PREFIX, EnvEntry, PLUGIN_PATH_VAR, Registry, discovery_suffix,
+    matches_discovery_pattern,
+};

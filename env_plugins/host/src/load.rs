@@ -157,7 +157,9 @@ impl LoadedPlugin {
             reset: t.reset.ok_or_else(|| bad("reset is NULL".into()))?,
             step: t.step.ok_or_else(|| bad("step is NULL".into()))?,
             destroy: t.destroy.ok_or_else(|| bad("destroy is NULL".into()))?,
-            last_error: t.last_error.ok_or_else(|| bad("last_error is NULL".into()))?,
+            last_error: t
+                .last_error
+                .ok_or_else(|| bad("last_error is NULL".into()))?,
         };
         // SAFETY: name/version were checked non-null by check_table; the header
         // requires NUL-terminated static strings.
@@ -210,7 +212,10 @@ fn check_table(t: &MapleEnvPlugin) -> Result<(), String> {
         return Err("declares no envs (n_envs = 0)".into());
     }
     if t.n_envs > MAX_COUNT {
-        return Err(format!("n_envs {} is implausible (limit {MAX_COUNT})", t.n_envs));
+        return Err(format!(
+            "n_envs {} is implausible (limit {MAX_COUNT})",
+            t.n_envs
+        ));
     }
     let nulls = [
         ("envs", t.envs.is_null()),
@@ -283,8 +288,8 @@ unsafe fn read_desc(d: &MapleEnvDesc) -> Result<EnvSpec, String> {
     }
     let ctx = |e: String| format!("`{id}`: {e}");
     // SAFETY: forwarded contract.
-    let description = unsafe { read_str(d.description) }
-        .map_err(|e| ctx(format!("description {e}")))?;
+    let description =
+        unsafe { read_str(d.description) }.map_err(|e| ctx(format!("description {e}")))?;
     for (what, n) in [
         ("obs_dim", d.obs_dim),
         ("act_dim", d.act_dim),
@@ -292,7 +297,9 @@ unsafe fn read_desc(d: &MapleEnvDesc) -> Result<EnvSpec, String> {
         ("n_reward_terms", d.n_reward_terms),
     ] {
         if n > MAX_COUNT {
-            return Err(ctx(format!("{what} {n} is implausible (limit {MAX_COUNT})")));
+            return Err(ctx(format!(
+                "{what} {n} is implausible (limit {MAX_COUNT})"
+            )));
         }
     }
     if d.obs_dim == 0 {
@@ -321,13 +328,19 @@ unsafe fn read_desc(d: &MapleEnvDesc) -> Result<EnvSpec, String> {
     let mut task_params = Vec::with_capacity(raw_params.len());
     for (i, p) in raw_params.iter().enumerate() {
         // SAFETY: forwarded contract.
-        let name = unsafe { read_str(p.name) }.map_err(|e| ctx(format!("task parameter #{i} name {e}")))?;
+        let name = unsafe { read_str(p.name) }
+            .map_err(|e| ctx(format!("task parameter #{i} name {e}")))?;
         if name.is_empty() || task_params.iter().any(|t: &TaskParamSpec| t.name == name) {
-            return Err(ctx(format!("task parameter name {name:?} is empty or repeated")));
+            return Err(ctx(format!(
+                "task parameter name {name:?} is empty or repeated"
+            )));
         }
         let (low, high, default_value) = (p.low, p.high, p.default_value);
-        if !(low.is_finite() && high.is_finite() && default_value.is_finite())
-            || !(low <= default_value && default_value <= high)
+        if !(low.is_finite()
+            && high.is_finite()
+            && default_value.is_finite()
+            && low <= default_value
+            && default_value <= high)
         {
             return Err(ctx(format!(
                 "task parameter `{name}`: bounds [{low}, {high}] with default {default_value} are not finite with low <= default <= high"

@@ -267,7 +267,12 @@ fn check_override(declared: &EnvSpec, o: &EnvSpec) -> Result<(), String> {
             ));
         }
     }
-    let names = |s: &EnvSpec| s.task_params.iter().map(|p| p.name.clone()).collect::<Vec<_>>();
+    let names = |s: &EnvSpec| {
+        s.task_params
+            .iter()
+            .map(|p| p.name.clone())
+            .collect::<Vec<_>>()
+    };
     if names(o) != names(declared) {
         return Err(format!(
             "task parameters {:?} differ from the plugin's {:?}",
@@ -276,8 +281,11 @@ fn check_override(declared: &EnvSpec, o: &EnvSpec) -> Result<(), String> {
         ));
     }
     for p in &o.task_params {
-        if !(p.low.is_finite() && p.high.is_finite() && p.default_value.is_finite())
-            || !(p.low <= p.default_value && p.default_value <= p.high)
+        if !(p.low.is_finite()
+            && p.high.is_finite()
+            && p.default_value.is_finite()
+            && p.low <= p.default_value
+            && p.default_value <= p.high)
         {
             return Err(format!(
                 "task parameter `{}`: bounds [{}, {}] with default {} are not finite with low <= default <= high",

@@ -21,7 +21,12 @@ fn toy_lib() -> PathBuf {
         .take(2)
         .flat_map(|d| [d.join(&name), d.join("deps").join(&name)])
         .find(|p| p.is_file())
-        .unwrap_or_else(|| panic!("{name} not found near {}; build maple-env-toy", exe.display()))
+        .unwrap_or_else(|| {
+            panic!(
+                "{name} not found near {}; build maple-env-toy",
+                exe.display()
+            )
+        })
 }
 
 fn toy() -> Registry {
@@ -97,7 +102,10 @@ fn host_env_truncates_clips_and_refuses_steps_outside_an_episode() {
     let f = toy().factory("PointGoal-v0").unwrap();
     let mut env = f.make(&[1.0]).unwrap();
     let mut obs = [0.0; 2];
-    assert!(env.step(&[0.0, 0.0], &mut obs, &mut []).is_err(), "step before reset");
+    assert!(
+        env.step(&[0.0, 0.0], &mut obs, &mut []).is_err(),
+        "step before reset"
+    );
     let (at_bounds, n, truncated) = episode(&mut *env, 3, &[1.0, -1.0]);
     assert_eq!((n, truncated), (50, true));
     assert!(
@@ -127,9 +135,16 @@ fn spec_override_narrows_task_bounds_and_refuses_other_changes() {
     let f = r
         .factory_with_options("PointGoal-v0", None, Some(spec.clone()))
         .unwrap();
-    assert!(f.make(&[2.0]).is_err(), "the override's bounds are enforced");
+    assert!(
+        f.make(&[2.0]).is_err(),
+        "the override's bounds are enforced"
+    );
     let mut env = f.make(&[0.5]).unwrap();
-    assert_eq!(episode(&mut *env, 0, &[0.0, 0.0]).1, 10, "the override's step limit");
+    assert_eq!(
+        episode(&mut *env, 0, &[0.0, 0.0]).1,
+        10,
+        "the override's step limit"
+    );
     let mut bad = spec;
     bad.obs_dim = 3;
     let e = r
@@ -142,11 +157,18 @@ fn spec_override_narrows_task_bounds_and_refuses_other_changes() {
 #[test]
 fn options_reach_the_plugin() {
     let r = toy();
-    let f = r.factory_with_options("PointGoal-v0", Some("work=10"), None).unwrap();
+    let f = r
+        .factory_with_options("PointGoal-v0", Some("work=10"), None)
+        .unwrap();
     assert!(f.make(&[0.0]).is_ok());
-    let f = r.factory_with_options("PointGoal-v0", Some("turbo"), None).unwrap();
+    let f = r
+        .factory_with_options("PointGoal-v0", Some("turbo"), None)
+        .unwrap();
     let e = f.make(&[0.0]).err().unwrap().to_string();
-    assert!(e.contains("unknown option `turbo`") && e.contains("libmaple_env_toy"), "{e}");
+    assert!(
+        e.contains("unknown option `turbo`") && e.contains("libmaple_env_toy"),
+        "{e}"
+    );
 }
 
 #[test]
@@ -187,7 +209,10 @@ fn the_c_example_loads_and_passes() {
         &[],
     );
     let r = Registry::discover_in(None, Some(dir.path().as_os_str()), &[]).unwrap();
-    let report = check_env(&*r.factory("CPointMass-v0").unwrap(), &CheckConfig::default());
+    let report = check_env(
+        &*r.factory("CPointMass-v0").unwrap(),
+        &CheckConfig::default(),
+    );
     assert!(report.passed(), "{report:#?}");
     assert_eq!(r.plugins()[0].path(), lib);
 }
@@ -197,7 +222,10 @@ fn every_broken_table_is_refused_with_a_precise_message() {
     let dir = tempfile::tempdir().unwrap();
     let desc = size_of::<maple_env_abi::MapleEnvDesc>();
     let table = size_of::<maple_env_abi::MapleEnvPlugin>();
-    let sizes = format!("env #0: struct_size {} differs from env_desc_size {desc}", desc + 8);
+    let sizes = format!(
+        "env #0: struct_size {} differs from env_desc_size {desc}",
+        desc + 8
+    );
     let small = format!("table_size 16 is smaller than sizeof(MapleEnvPlugin) = {table}");
     let cases = [
         ("NO_ENTRY", "no entry symbol `maple_env_entry`"),
@@ -206,8 +234,14 @@ fn every_broken_table_is_refused_with_a_precise_message() {
         ("SMALL_TABLE", small.as_str()),
         ("NULL_FN", "table field `step` is NULL"),
         ("NO_ENVS", "declares no envs (n_envs = 0)"),
-        ("BAD_BOUNDS", "env #0: `BadTable-v0`: action bounds [-1, -1] of dimension 0 are not finite with low < high"),
-        ("BAD_PARAM", "task parameter `speed`: bounds [0, 1] with default 2"),
+        (
+            "BAD_BOUNDS",
+            "env #0: `BadTable-v0`: action bounds [-1, -1] of dimension 0 are not finite with low < high",
+        ),
+        (
+            "BAD_PARAM",
+            "task parameter `speed`: bounds [0, 1] with default 2",
+        ),
         ("ZERO_STEPS", "max_episode_steps is 0"),
         ("ZERO_OBS", "obs_dim is 0"),
         ("BAD_UTF8", "env #0: id is not valid UTF-8"),
@@ -220,7 +254,9 @@ fn every_broken_table_is_refused_with_a_precise_message() {
             &format!("bad_{variant}.so"),
             &[&format!("VARIANT={variant}")],
         );
-        let e = Registry::load(&lib).err().unwrap_or_else(|| panic!("{variant} loaded"));
+        let e = Registry::load(&lib)
+            .err()
+            .unwrap_or_else(|| panic!("{variant} loaded"));
         let msg = e.to_string();
         let file = format!("plugin {}: ", lib.display());
         assert!(
@@ -230,19 +266,35 @@ fn every_broken_table_is_refused_with_a_precise_message() {
     }
     let e = Registry::load(&repo().join("env_plugins/fixtures/not_a_library.so")).unwrap_err();
     assert!(matches!(e, HostError::NotALibrary { .. }), "{e}");
-    assert!(e.to_string().contains("not_a_library.so: not a loadable shared library"));
+    assert!(
+        e.to_string()
+            .contains("not_a_library.so: not a loadable shared library")
+    );
 }
 
 #[test]
 fn discovery_only_takes_files_matching_the_pattern() {
     let dir = tempfile::tempdir().unwrap();
-    compile("env_plugins/fixtures/bad_tables.c", dir.path(), "bad_major.so", &["VARIANT=WRONG_MAJOR"]);
-    std::fs::copy(repo().join("env_plugins/fixtures/not_a_library.so"), dir.path().join("notes.so")).unwrap();
+    compile(
+        "env_plugins/fixtures/bad_tables.c",
+        dir.path(),
+        "bad_major.so",
+        &["VARIANT=WRONG_MAJOR"],
+    );
+    std::fs::copy(
+        repo().join("env_plugins/fixtures/not_a_library.so"),
+        dir.path().join("notes.so"),
+    )
+    .unwrap();
     let r = Registry::discover_in(Some(dir.path()), None, &[]).unwrap();
     assert!(r.envs().is_empty(), "non-matching files are ignored");
     // A broken file that does match is an error naming it.
     let broken = dir.path().join("libmaple_env_broken.so");
     std::fs::rename(dir.path().join("bad_major.so"), &broken).unwrap();
     let e = Registry::discover_in(Some(dir.path()), None, &[]).unwrap_err();
-    assert!(e.to_string().contains(&format!("plugin {}: ABI major version 2", broken.display())), "{e}");
+    assert!(
+        e.to_string()
+            .contains(&format!("plugin {}: ABI major version 2", broken.display())),
+        "{e}"
+    );
 }
