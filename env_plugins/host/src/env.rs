@@ -25,6 +25,8 @@ pub struct HostFactory {
     index: u32,
     spec: Arc<EnvSpec>,
     options: Option<CString>,
+    /// The spec is a config's override, not the plugin's declaration.
+    overridden: bool,
 }
 
 impl std::fmt::Debug for HostFactory {
@@ -45,12 +47,14 @@ impl HostFactory {
         index: u32,
         spec: EnvSpec,
         options: Option<CString>,
+        overridden: bool,
     ) -> Self {
         Self {
             plugin,
             index,
             spec: Arc::new(spec),
             options,
+            overridden,
         }
     }
 
@@ -60,8 +64,22 @@ impl HostFactory {
     }
 
     /// Checks `task` against the spec: the count, finiteness and bounds.
+    ///
+    /// Exception (header: "with options, the options define how many"): when
+    /// options are set and the spec is the plugin's own, the spec does not
+    /// describe the vector, so only finiteness is checked here and the plugin
+    /// validates the rest. A spec override always describes the vector.
     pub fn validate_task(&self, task: &[f64]) -> Result<(), EnvError> {
         let spec = &self.spec;
+        if self.options.is_some() && !self.overridden {
+            return match task.iter().position(|v| !v.is_finite()) {
+                Some(i) => Err(EnvError::InvalidArgument(format!(
+                    "{}: task parameter #{i} = {} is not finite",
+                    spec.id, task[i]
+                ))),
+                None => Ok(()),
+            };
+        }
         if task.len() != spec.task_params.len() {
             let names: Vec<&str> = spec.task_params.iter().map(|p| p.name.as_str()).collect();
             return Err(EnvError::InvalidArgument(format!(

@@ -188,6 +188,9 @@ impl Registry {
     /// change: the task-parameter bounds and defaults, narrower action
     /// bounds, and a step limit; the id, sizes, parameter names and reward
     /// terms must equal the plugin's (else [`HostError::SpecOverride`]).
+    /// With `options`, the header lets the options define the task-parameter
+    /// vector: an override may then declare other parameters, and without an
+    /// override the host checks only that the values are finite.
     pub fn factory_with_options(
         &self,
         id: &str,
@@ -216,11 +219,14 @@ impl Registry {
             });
         };
         let declared = &plugin.envs()[index];
+        let overridden = spec_override.is_some();
         let spec = match spec_override {
             Some(o) => {
-                check_override(declared, &o).map_err(|problem| HostError::SpecOverride {
-                    id: id.to_owned(),
-                    problem,
+                check_override(declared, &o, options.is_some()).map_err(|problem| {
+                    HostError::SpecOverride {
+                        id: id.to_owned(),
+                        problem,
+                    }
                 })?;
                 o
             }
@@ -234,12 +240,16 @@ impl Registry {
             index as u32,
             spec,
             options,
+            overridden,
         ))
     }
 }
 
 /// What a spec override may and may not change (see `factory_with_options`).
-fn check_override(declared: &EnvSpec, o: &EnvSpec) -> Result<(), String> {
+///
+/// With options set, the task parameters may differ from the plugin's
+/// declaration in count and names (the options define them, see the header).
+fn check_override(declared: &EnvSpec, o: &EnvSpec, with_options: bool) -> Result<(), String> {
     if o.id != declared.id {
         return Err(format!("id `{}` differs from `{}`", o.id, declared.id));
     }
@@ -273,7 +283,7 @@ fn check_override(declared: &EnvSpec, o: &EnvSpec) -> Result<(), String> {
             .map(|p| p.name.clone())
             .collect::<Vec<_>>()
     };
-    if names(o) != names(declared) {
+    if !with_options && names(o) != names(declared) {
         return Err(format!(
             "task parameters {:?} differ from the plugin's {:?}",
             names(o),

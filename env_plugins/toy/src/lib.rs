@@ -67,7 +67,9 @@ fn parse_options(id: &str, options: Option<&str>) -> Result<u32, PluginError> {
         match item.split_once('=') {
             Some(("work", n)) => {
                 work = n.trim().parse().map_err(|_| {
-                    PluginError::invalid(format!("{id}: option work={n}: not a non-negative integer"))
+                    PluginError::invalid(format!(
+                        "{id}: option work={n}: not a non-negative integer"
+                    ))
                 })?
             }
             _ => {
