@@ -435,6 +435,7 @@ impl Dist {
 
     /// Hansen (2016) eqs. (39)-(47) given the candidates ranked best first.
     /// Returns a convergence reason, if any.
+    #[allow(clippy::needless_range_loop)] // equations read index by index
     fn update(&mut self, order: &[usize], z: &[Vec<f64>], y: &[Vec<f64>]) -> Option<String> {
         let p = &self.p;
         let n = p.n;

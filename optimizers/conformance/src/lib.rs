@@ -145,6 +145,7 @@ pub fn run_once(make: Maker<'_>, function: TestFunction, case: Case, budget: Bud
 }
 
 /// The reproducible part of a history (everything but wall time), as bits.
+#[allow(clippy::type_complexity)]
 pub fn fingerprint(history: &[IterRecord]) -> Vec<(u64, u64, u64, u64, Vec<(String, u64)>)> {
     history
         .iter()

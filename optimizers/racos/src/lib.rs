@@ -475,6 +475,7 @@ impl Racos {
     /// One attempt at a distinct sample: from a fresh classifier with probability
     /// `probability`, else uniform; redrawn until distinct, giving up after 110
     /// draws (ZOOpt's `times > 100` checked every tenth draw).
+    #[allow(clippy::type_complexity)]
     fn attempt(
         &self,
         rng: &mut Rng,
