@@ -220,6 +220,36 @@ impl Tables {
     }
 }
 
+thread_local! {
+    /// True while this thread runs plugin code inside an exported function.
+    static IN_EXPORT: std::cell::Cell<bool> = const { std::cell::Cell::new(false) };
+}
+
+/// Install (once) a panic hook that stays silent for panics inside exported
+/// functions: they are caught and reported to the host as an error with the
+/// panic message, so printing a backtrace as well would only alarm the user.
+/// Panics elsewhere go to the previous hook.
+fn install_quiet_hook() {
+    static ONCE: std::sync::Once = std::sync::Once::new();
+    ONCE.call_once(|| {
+        let previous = std::panic::take_hook();
+        std::panic::set_hook(Box::new(move |info| {
+            if !IN_EXPORT.with(|f| f.get()) {
+                previous(info);
+            }
+        }));
+    });
+}
+
+/// `catch_unwind` with the quiet hook armed for this thread.
+fn guarded<R>(f: impl FnOnce() -> R) -> std::thread::Result<R> {
+    install_quiet_hook();
+    let was = IN_EXPORT.with(|c| c.replace(true));
+    let r = catch_unwind(AssertUnwindSafe(f));
+    IN_EXPORT.with(|c| c.set(was));
+    r
+}
+
 fn panic_message(p: Box<dyn std::any::Any + Send>) -> String {
     if let Some(s) = p.downcast_ref::<&str>() {
         format!("plugin panicked: {s}")
@@ -257,48 +287,46 @@ pub unsafe fn create_impl<P: Plugin>(
     err: *mut c_char,
     err_len: usize,
 ) -> i32 {
-    let result = catch_unwind(AssertUnwindSafe(
-        || -> Result<Box<Instance>, PluginError> {
-            let def = tables
-                .defs
-                .get(env_index as usize)
-                .ok_or_else(|| PluginError::invalid(format!("no env with index {env_index}")))?;
-            // With options the plugin may define its own task parameters, so only
-            // it can check their count.
-            if options.is_null() && n_task_params as usize != def.task_params.len() {
-                return Err(PluginError::invalid(format!(
-                    "{} takes {} task parameters, got {}",
-                    def.id,
-                    def.task_params.len(),
-                    n_task_params
-                )));
-            }
-            let params: &[f64] = if n_task_params == 0 {
-                &[]
-            } else {
-                // SAFETY: the host passes n_task_params readable values.
-                unsafe { std::slice::from_raw_parts(task_params, n_task_params as usize) }
-            };
-            let options = if options.is_null() {
-                None
-            } else {
-                // SAFETY: the host passes a NUL-terminated string.
-                let s = unsafe { CStr::from_ptr(options) };
-                Some(
-                    s.to_str()
-                        .map_err(|_| PluginError::invalid("options are not UTF-8"))?,
-                )
-            };
-            let env = P::create(env_index as usize, params, options)?;
-            Ok(Box::new(Instance {
-                env,
-                last_error: String::new(),
-                obs_dim: def.obs_dim,
-                act_dim: def.act_low.len(),
-                n_terms: def.reward_terms.len(),
-            }))
-        },
-    ));
+    let result = guarded(|| -> Result<Box<Instance>, PluginError> {
+        let def = tables
+            .defs
+            .get(env_index as usize)
+            .ok_or_else(|| PluginError::invalid(format!("no env with index {env_index}")))?;
+        // With options the plugin may define its own task parameters, so only
+        // it can check their count.
+        if options.is_null() && n_task_params as usize != def.task_params.len() {
+            return Err(PluginError::invalid(format!(
+                "{} takes {} task parameters, got {}",
+                def.id,
+                def.task_params.len(),
+                n_task_params
+            )));
+        }
+        let params: &[f64] = if n_task_params == 0 {
+            &[]
+        } else {
+            // SAFETY: the host passes n_task_params readable values.
+            unsafe { std::slice::from_raw_parts(task_params, n_task_params as usize) }
+        };
+        let options = if options.is_null() {
+            None
+        } else {
+            // SAFETY: the host passes a NUL-terminated string.
+            let s = unsafe { CStr::from_ptr(options) };
+            Some(
+                s.to_str()
+                    .map_err(|_| PluginError::invalid("options are not UTF-8"))?,
+            )
+        };
+        let env = P::create(env_index as usize, params, options)?;
+        Ok(Box::new(Instance {
+            env,
+            last_error: String::new(),
+            obs_dim: def.obs_dim,
+            act_dim: def.act_low.len(),
+            n_terms: def.reward_terms.len(),
+        }))
+    });
     match result {
         Ok(Ok(inst)) => {
             // SAFETY: the host passes a writable out pointer.
@@ -339,7 +367,7 @@ pub unsafe fn reset_impl(env: *mut MapleEnv, seed: u64, obs: *mut f64) -> i32 {
     let inst = unsafe { &mut *env.cast::<Instance>() };
     // SAFETY: the host passes obs_dim writable values.
     let obs = unsafe { std::slice::from_raw_parts_mut(obs, inst.obs_dim) };
-    let r = catch_unwind(AssertUnwindSafe(|| inst.env.reset(seed, obs)));
+    let r = guarded(|| inst.env.reset(seed, obs));
     record(inst, r)
 }
 
@@ -370,7 +398,7 @@ pub unsafe fn step_impl(
         // SAFETY: n_reward_terms writable values.
         unsafe { std::slice::from_raw_parts_mut(reward_terms, inst.n_terms) }
     };
-    let r = catch_unwind(AssertUnwindSafe(|| {
+    let r = guarded(|| {
         inst.env.step(action, obs, terms).map(|s| {
             // SAFETY: writable outputs from the host.
             unsafe {
@@ -379,7 +407,7 @@ pub unsafe fn step_impl(
                     | u32::from(s.truncated) * MAPLE_STEP_TRUNCATED;
             }
         })
-    }));
+    });
     record(inst, r)
 }
 
@@ -393,7 +421,7 @@ pub unsafe fn destroy_impl(env: *mut MapleEnv) {
     }
     // SAFETY: ownership returns from the host; dropping may panic in user code, which we contain.
     let inst = unsafe { Box::from_raw(env.cast::<Instance>()) };
-    let _ = catch_unwind(AssertUnwindSafe(move || drop(inst)));
+    let _ = guarded(move || drop(inst));
 }
 
 /// Body of the generated `last_error`.
