@@ -9,11 +9,14 @@ pub enum BenchCommand {
     Envs(crate::bench_envs::BenchEnvsArgs),
     /// Optimizer time per 1,000 samples on sphere/ackley.
     Optimizers(crate::bench_optimizers::BenchOptimizersArgs),
+    /// Single-task learning curves of several optimizers and seeds on one env.
+    Learning(crate::bench_learning::BenchLearningArgs),
 }
 
 pub fn run(c: BenchCommand) -> anyhow::Result<ExitCode> {
     match c {
         BenchCommand::Envs(a) => crate::bench_envs::run(a),
         BenchCommand::Optimizers(a) => crate::bench_optimizers::run(a),
+        BenchCommand::Learning(a) => crate::bench_learning::run(a),
     }
 }

@@ -41,6 +41,8 @@ pub struct RunConfig {
     pub train_tasks: usize,
     pub depth: u64,
     pub iterations: u64,
+    /// Env-step budget of each trained policy (none = iterations only).
+    pub env_steps: Option<u64>,
     pub seed: u64,
     /// Worker threads (0 = one per core).
     pub threads: usize,
@@ -72,6 +74,7 @@ impl Default for RunConfig {
             train_tasks: m.train_tasks,
             depth: m.depth,
             iterations: m.iterations,
+            env_steps: None,
             seed: 0,
             threads: 0,
             eval_episodes: m.eval_episodes,
@@ -142,6 +145,7 @@ impl RunConfig {
                 train_tasks: self.train_tasks,
                 depth: self.depth,
                 iterations: self.iterations,
+                env_steps: self.env_steps,
                 policy,
                 lstm_hidden: self.lstm_hidden,
                 eval_episodes: self.eval_episodes,

@@ -5,6 +5,7 @@ use std::process::ExitCode;
 
 mod bench;
 mod bench_envs;
+mod bench_learning;
 mod bench_optimizers;
 mod config;
 mod envs;

@@ -37,6 +37,9 @@ pub struct TrainArgs {
     /// T: iterations of each trained policy.
     #[arg(long)]
     iterations: Option<u64>,
+    /// Also stop each trained policy after this many env steps.
+    #[arg(long)]
+    env_steps: Option<u64>,
     #[arg(long)]
     seed: Option<u64>,
     /// Worker threads (0 = one per core). Results do not depend on it.
@@ -49,7 +52,7 @@ pub struct TrainArgs {
     #[arg(long)]
     config: Option<PathBuf>,
     /// Continue the run in this folder after an interruption (settings come from its config.json).
-    #[arg(long, conflicts_with_all = ["env", "method", "optimizer", "policy", "train_tasks", "depth", "iterations", "seed", "out", "config"])]
+    #[arg(long, conflicts_with_all = ["env", "method", "optimizer", "policy", "train_tasks", "depth", "iterations", "env_steps", "seed", "out", "config"])]
     resume: Option<PathBuf>,
     /// Print the summary as JSON.
     #[arg(long)]
@@ -167,17 +170,17 @@ pub fn run(args: TrainArgs) -> anyhow::Result<ExitCode> {
     Ok(ExitCode::SUCCESS)
 }
 
-fn mean(v: &[f64]) -> f64 {
+pub(crate) fn mean(v: &[f64]) -> f64 {
     v.iter().sum::<f64>() / v.len().max(1) as f64
 }
 
-fn write(path: &Path, text: &str) -> anyhow::Result<()> {
+pub(crate) fn write(path: &Path, text: &str) -> anyhow::Result<()> {
     maple_core::artifact::write_atomic(path, text.as_bytes())
         .with_context(|| format!("cannot write {}", path.display()))
 }
 
 /// Write every result file; returns the summary.
-fn write_run_folder(
+pub(crate) fn write_run_folder(
     dir: &Path,
     cfg: &RunConfig,
     out: &TrainOutcome,

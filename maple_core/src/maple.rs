@@ -103,6 +103,9 @@ pub struct MapleConfig {
     pub depth: u64,
     /// T, iterations of each group (or Single, LSTM) policy (default 100).
     pub iterations: u64,
+    /// Also stop each group (Single, LSTM) policy after this many env steps
+    /// (checked between iterations; default none). Prototypes use `depth` only.
+    pub env_steps: Option<u64>,
     /// Policy network of prototypes and sub-policies (default linear).
     pub policy: PolicyArch,
     /// Hidden units of the LSTM baseline (default 32).
@@ -126,6 +129,7 @@ impl Default for MapleConfig {
             train_tasks: 40,
             depth: 2,
             iterations: 100,
+            env_steps: None,
             policy: PolicyArch::Linear,
             lstm_hidden: 32,
             eval_episodes: 1,
@@ -380,7 +384,7 @@ impl<'a> Trainer<'a> {
         label: &str,
         tasks: Arc<TaskSet>,
         policy: Policy,
-        iterations: u64,
+        budget: Budget,
         reporter: &mut dyn Reporter,
     ) -> Result<CompletedRun, MapleError> {
         if let Some(done) = self.checkpoint.completed.get(label) {
@@ -409,7 +413,7 @@ impl<'a> Trainer<'a> {
             }
             _ => (0, 0.0, Vec::new()),
         };
-        reporter.begin_run(label, iterations, done);
+        reporter.begin_run(label, budget.max_iterations.unwrap_or(0), done);
         let mut observer = RunObserver {
             label: label.to_string(),
             log: self.log_path(),
@@ -421,7 +425,7 @@ impl<'a> Trainer<'a> {
             reporter,
             error: None,
         };
-        let result = Executor::new(Budget::iterations(iterations))
+        let result = Executor::new(budget)
             .observe(&mut observer)
             .resume_after(done, elapsed)
             .run(optimizer.as_mut(), &mut problem)
@@ -454,6 +458,11 @@ impl<'a> Trainer<'a> {
     pub fn train(&mut self, reporter: &mut dyn Reporter) -> Result<TrainOutcome, MapleError> {
         let cfg = self.config.clone();
         let m = cfg.train_tasks;
+        let budget = Budget {
+            max_iterations: Some(cfg.iterations),
+            max_env_steps: cfg.env_steps,
+            ..Budget::default()
+        };
         let train = self.distribution.sample_tasks(m, cfg.seed, "train-task")?;
         let mut times = StageTimes::default();
         let mut runs = BTreeMap::new();
@@ -486,7 +495,7 @@ impl<'a> Trainer<'a> {
                     &format!("prototype-{i}"),
                     tasks,
                     self.policy(cfg.policy.clone(), 0),
-                    cfg.depth,
+                    Budget::iterations(cfg.depth),
                     reporter,
                 )?;
                 prototypes.push(run.policy.clone());
@@ -578,7 +587,7 @@ impl<'a> Trainer<'a> {
                     &label,
                     tasks,
                     self.policy(cfg.policy.clone(), feature_dim),
-                    cfg.iterations,
+                    budget.clone(),
                     reporter,
                 )?;
                 policies.push(run.policy.clone());
@@ -599,7 +608,7 @@ impl<'a> Trainer<'a> {
                             &label,
                             tasks,
                             self.policy(cfg.policy.clone(), 0),
-                            cfg.iterations,
+                            budget.clone(),
                             reporter,
                         )?;
                         policies.push(run.policy.clone());
@@ -617,7 +626,7 @@ impl<'a> Trainer<'a> {
                         "lstm",
                         tasks,
                         self.policy(arch, 0),
-                        cfg.iterations,
+                        budget.clone(),
                         reporter,
                     )?;
                     policies.push(run.policy.clone());
@@ -639,7 +648,7 @@ impl<'a> Trainer<'a> {
         }
 
         // Training curve: mean over training tasks of each run's return per iteration.
-        let (curve, curve_env_steps) = training_curve(&runs, &curve_parts, m, cfg.iterations);
+        let (curve, curve_env_steps) = training_curve(&runs, &curve_parts, m);
 
         // The meta-policy's final return on each training task.
         reporter.stage("evaluating on training tasks");
@@ -738,7 +747,6 @@ fn training_curve(
     runs: &BTreeMap<String, CompletedRun>,
     parts: &[(String, usize)],
     m: usize,
-    iterations: u64,
 ) -> (Vec<f64>, Vec<u64>) {
     if parts.is_empty() {
         return (Vec::new(), Vec::new());
@@ -748,7 +756,11 @@ fn training_curve(
         .filter(|(l, _)| !parts.iter().any(|(p, _)| p == *l))
         .map(|(_, r)| r.counts.env_steps)
         .sum();
-    let len = iterations as usize;
+    let len = parts
+        .iter()
+        .map(|(l, _)| runs[l].history.len())
+        .max()
+        .unwrap_or(0);
     let mut curve = vec![0.0; len];
     let mut steps = vec![base_steps; len];
     for (label, n) in parts {

@@ -1,0 +1,205 @@
+//! `maple bench learning`: single-task learning curves of several optimizers on
+//! one env, several seeds each, on the env's default task, with one combined
+//! CSV, an SVG (episodes on the x axis) and a table of final returns.
+
+use crate::config::RunConfig;
+use crate::optimizers;
+use crate::plots::{self, Series};
+use crate::plugins::PluginArgs;
+use crate::progress::Progress;
+use anyhow::Context;
+use maple_core::env::TaskParamSpec;
+use maple_core::maple::Trainer;
+use maple_core::task::TaskDistribution;
+use std::fmt::Write as _;
+use std::path::PathBuf;
+use std::process::ExitCode;
+use std::time::Instant;
+
+#[derive(clap::Args)]
+pub struct BenchLearningArgs {
+    /// Env id (its default task is used: every task parameter at its default).
+    #[arg(long)]
+    env: String,
+    /// Comma-separated optimizers.
+    #[arg(long, default_value = "cmaes,racos,trpo")]
+    optimizers: String,
+    /// Comma-separated seeds.
+    #[arg(long, default_value = "1,2,3")]
+    seeds: String,
+    /// Env-step budget of each run.
+    #[arg(long, default_value_t = 200_000)]
+    env_steps: u64,
+    /// Policy for the derivative-free optimizers (TRPO uses --trpo-policy).
+    #[arg(long, default_value = "linear")]
+    policy: String,
+    /// Policy for TRPO (the paper's and sb3's 64×64 tanh MLP).
+    #[arg(long, default_value = "mlp:64,64")]
+    trpo_policy: String,
+    /// Episodes of the final deterministic evaluation.
+    #[arg(long, default_value_t = 5)]
+    eval_episodes: usize,
+    /// Worker threads (0 = one per core).
+    #[arg(long, default_value_t = 0)]
+    threads: usize,
+    /// Output folder (one run folder per optimizer and seed, plus the combined files).
+    #[arg(long)]
+    out: PathBuf,
+    /// TOML with optimizer settings (`[cmaes]`, `[racos]`, `[trpo]` tables).
+    #[arg(long)]
+    config: Option<PathBuf>,
+    #[arg(long)]
+    json: bool,
+    #[command(flatten)]
+    plugins: PluginArgs,
+}
+
+pub fn run(a: BenchLearningArgs) -> anyhow::Result<ExitCode> {
+    let registry = crate::plugins::registry(&a.plugins)?;
+    let base = match &a.config {
+        Some(p) => RunConfig::load_toml(p)?,
+        None => RunConfig::default(),
+    };
+    let seeds: Vec<u64> = a
+        .seeds
+        .split(',')
+        .map(|s| s.trim().parse().with_context(|| format!("bad seed `{s}`")))
+        .collect::<anyhow::Result<_>>()?;
+    std::fs::create_dir_all(&a.out)
+        .with_context(|| format!("cannot create {}", a.out.display()))?;
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(a.threads)
+        .build()
+        .context("cannot start worker threads")?;
+    let mut csv =
+        String::from("optimizer,seed,iteration,episodes,env_steps,train_return,wall_time\n");
+    let mut series = Vec::new();
+    let mut rows = Vec::new();
+    for opt in a.optimizers.split(',').map(str::trim) {
+        for &seed in &seeds {
+            let cfg = RunConfig {
+                env: a.env.clone(),
+                method: "single".into(),
+                optimizer: opt.into(),
+                policy: if opt == "trpo" {
+                    a.trpo_policy.clone()
+                } else {
+                    a.policy.clone()
+                },
+                train_tasks: 1,
+                iterations: u64::MAX,
+                env_steps: Some(a.env_steps),
+                seed,
+                threads: a.threads,
+                eval_episodes: a.eval_episodes,
+                checkpoint_secs: 1e9,
+                ..base.clone()
+            };
+            let resolved = cfg.resolve()?;
+            let factory = cfg.factory(&registry)?;
+            // The default task: a distribution whose box is the default point.
+            let defaults: Vec<TaskParamSpec> = factory
+                .spec()
+                .task_params
+                .iter()
+                .map(|p| TaskParamSpec {
+                    low: p.default_value,
+                    high: p.default_value,
+                    ..p.clone()
+                })
+                .collect();
+            let distribution = TaskDistribution::from_params(defaults)?;
+            let dir = a.out.join(format!("{opt}-s{seed}"));
+            std::fs::create_dir_all(&dir)?;
+            let _ = std::fs::remove_file(dir.join("log.jsonl"));
+            let _ = std::fs::remove_file(dir.join("checkpoint.json"));
+            crate::train::write(
+                &dir.join("config.json"),
+                &serde_json::to_string_pretty(&cfg)?,
+            )?;
+            let make =
+                |s: u64| optimizers::make(&resolved.optimizer, &resolved.optimizer_settings, s);
+            let mut trainer = Trainer::new(
+                resolved.maple.clone(),
+                factory,
+                distribution,
+                &make,
+                &dir,
+                serde_json::to_value(&cfg)?,
+            )?;
+            let start = Instant::now();
+            let mut progress = Progress::new();
+            let out = pool.install(|| trainer.train(&mut progress))?;
+            progress.finish();
+            let wall = start.elapsed().as_secs_f64();
+            crate::train::write_run_folder(&dir, &cfg, &out, wall)?;
+            let run = &out.runs["single-0"];
+            for h in &run.history {
+                let _ = writeln!(
+                    csv,
+                    "{opt},{seed},{},{},{},{},{:.3}",
+                    h.iteration, h.episodes, h.env_steps, -h.best_cost, h.wall_time
+                );
+            }
+            series.push(Series {
+                name: format!("{opt} s{seed}"),
+                points: run
+                    .history
+                    .iter()
+                    .map(|h| (h.episodes as f64, -h.best_cost))
+                    .collect(),
+            });
+            let final_return = out.train_returns[0];
+            eprintln!(
+                "{opt} seed {seed}: final return {final_return:.1} after {} env steps, {wall:.1} s",
+                run.counts.env_steps
+            );
+            rows.push(serde_json::json!({
+                "optimizer": opt, "seed": seed, "final_return": final_return,
+                "env_steps": run.counts.env_steps, "episodes": run.counts.episodes,
+                "iterations": run.history.len(), "wall_time": wall,
+            }));
+        }
+    }
+    crate::train::write(&a.out.join("learning.csv"), &csv)?;
+    crate::train::write(
+        &a.out.join("learning_episodes.svg"),
+        &plots::line_chart(
+            &format!("{}: single-task learning curves", a.env),
+            "episodes",
+            "training return",
+            &series,
+        ),
+    )?;
+    // Table: mean ± std of the final deterministic return over seeds.
+    let mut table = String::from(
+        "| optimizer | seeds | final return (mean ± std) | env steps | wall time (s, mean) |\n| --- | ---: | ---: | ---: | ---: |\n",
+    );
+    for opt in a.optimizers.split(',').map(str::trim) {
+        let r: Vec<&serde_json::Value> = rows.iter().filter(|r| r["optimizer"] == opt).collect();
+        let f = |k: &str| r.iter().filter_map(|x| x[k].as_f64()).collect::<Vec<f64>>();
+        let (ret, wall) = (f("final_return"), f("wall_time"));
+        let m = crate::train::mean(&ret);
+        let sd =
+            (ret.iter().map(|x| (x - m).powi(2)).sum::<f64>() / ret.len().max(1) as f64).sqrt();
+        let _ = writeln!(
+            table,
+            "| {opt} | {} | {m:.1} ± {sd:.1} | {} | {:.1} |",
+            ret.len(),
+            a.env_steps,
+            crate::train::mean(&wall)
+        );
+    }
+    crate::train::write(&a.out.join("learning.md"), &table)?;
+    let report = serde_json::json!({ "env": a.env, "runs": rows, "table": table });
+    crate::train::write(
+        &a.out.join("learning.json"),
+        &serde_json::to_string_pretty(&report)?,
+    )?;
+    if a.json {
+        println!("{}", serde_json::to_string_pretty(&report)?);
+    } else {
+        print!("{table}");
+    }
+    Ok(ExitCode::SUCCESS)
+}
