@@ -73,13 +73,15 @@ def main() -> int:
         def __init__(self):
             super().__init__()
             self.rollout = 0.0
+            self.rollout_cpu = 0.0
             self._t = None
 
         def _on_rollout_start(self):
-            self._t = time.perf_counter()
+            self._t = (time.perf_counter(), time.process_time())
 
         def _on_rollout_end(self):
-            self.rollout += time.perf_counter() - self._t
+            self.rollout += time.perf_counter() - self._t[0]
+            self.rollout_cpu += time.process_time() - self._t[1]
 
         def _on_step(self):
             return True
@@ -87,9 +89,10 @@ def main() -> int:
     env = gym.make(args.env)
     model = TRPO("MlpPolicy", env, seed=args.seed, device="cpu", verbose=0)
     timer = Timer()
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     model.learn(total_timesteps=args.steps, callback=timer)
     wall = time.perf_counter() - t0
+    cpu = time.process_time() - c0
     steps = model.num_timesteps
     per_m = wall * 1e6 / steps
     update = wall - timer.rollout
@@ -101,6 +104,11 @@ def main() -> int:
         "rollout_s_per_1M_steps": round(timer.rollout * 1e6 / steps, 1),
         "update_s_per_1M_steps": round(update * 1e6 / steps, 1),
         "update_ms_per_iteration": round(1e3 * update / max(1, steps // model.n_steps), 1),
+        # CPU time (all threads of the process): fairer than wall time on a shared machine.
+        "cpu_s_per_1M_steps": round(cpu * 1e6 / steps, 1),
+        "update_cpu_ms_per_iteration": round(
+            1e3 * (cpu - timer.rollout_cpu) / max(1, steps // model.n_steps), 1
+        ),
         "torch": torch.__version__,
         "threads": args.threads,
     }
