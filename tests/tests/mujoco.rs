@@ -1,0 +1,105 @@
+//! The MuJoCo plugin through the real binary: found with no flag, every env
+//! passes the conformance checker, and MAPLE runs end to end on real episodes.
+
+use maple_tests::{maple, run, temp_dir};
+use serde_json::Value;
+
+const ENVS: [&str; 6] = [
+    "Swimmer-v5",
+    "HalfCheetah-v5",
+    "Walker2d-v5",
+    "Ant-v5",
+    "Humanoid-v5",
+    "HumanoidStandup-v5",
+];
+
+#[test]
+fn the_six_paper_envs_load_by_default_and_pass_the_checker() {
+    let (out, stdout, stderr) = run(maple(&["envs", "list", "--json"]));
+    assert!(out.status.success(), "{stderr}");
+    let list: Value = serde_json::from_str(&stdout).unwrap();
+    let ids: Vec<&str> = list
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|e| e["spec"]["id"].as_str().or(e["id"].as_str()).unwrap())
+        .collect();
+    for env in ENVS {
+        assert!(ids.contains(&env), "{env} missing from {ids:?}");
+        let (out, stdout, stderr) = run(maple(&["envs", "check", env]));
+        assert!(out.status.success(), "{env} fails the checker:\n{stdout}\n{stderr}");
+    }
+}
+
+#[test]
+fn maple_trains_and_reuses_on_half_cheetah_with_each_optimizer() {
+    let tmp = temp_dir();
+    for (method, optimizer) in [("maple-p", "cmaes"), ("maple-r", "racos"), ("maple-r", "trpo")] {
+        let dir = tmp.path().join(format!("{method}-{optimizer}"));
+        let (out, stdout, stderr) = run(maple(&[
+            "train", "--env", "HalfCheetah-v5", "--method", method, "--optimizer", optimizer,
+            "--train-tasks", "3", "--depth", "1", "--iterations", "1", "--seed", "2", "--json",
+            "--out", dir.to_str().unwrap(),
+        ]));
+        assert!(out.status.success(), "{method}/{optimizer}: {stderr}");
+        let s: Value = serde_json::from_str(&stdout).unwrap();
+        assert_eq!(s["train_returns"].as_array().unwrap().len(), 3);
+        // Episodes are 1000 steps long (no termination in HalfCheetah).
+        assert_eq!(s["env_steps"].as_u64().unwrap() % 1000, 0, "{s}");
+        let (out, stdout, stderr) = run(maple(&[
+            "reuse", "--run", dir.to_str().unwrap(), "--test-tasks", "2", "--json",
+        ]));
+        assert!(out.status.success(), "{stderr}");
+        let r: Value = serde_json::from_str(&stdout).unwrap();
+        assert!(r["mean_return"].as_f64().unwrap().is_finite());
+    }
+}
+
+#[test]
+fn a_user_defined_task_distribution_needs_no_recompiling() {
+    let tmp = temp_dir();
+    let cfg = tmp.path().join("dist.toml");
+    std::fs::write(
+        &cfg,
+        r#"env = "HalfCheetah-v5"
+method = "maple-p"
+optimizer = "cmaes"
+train_tasks = 3
+depth = 1
+iterations = 1
+[[task_params]]
+name = "bshin_upper"
+attribute = "joint_range_upper"
+target = "bshin"
+unit = "rad"
+low = 0.5
+high = 1.2
+[[task_params]]
+name = "torso_mass"
+attribute = "body_mass"
+target = "torso"
+low = 5.0
+high = 9.0
+"#,
+    )
+    .unwrap();
+    let dir = tmp.path().join("run");
+    let (out, _, stderr) = run(maple(&[
+        "train", "--config", cfg.to_str().unwrap(), "--out", dir.to_str().unwrap(),
+    ]));
+    assert!(out.status.success(), "{stderr}");
+    let tasks = std::fs::read_to_string(dir.join("train_tasks.csv")).unwrap();
+    assert!(tasks.starts_with("task,bshin_upper,torso_mass,"), "{tasks}");
+    for line in tasks.lines().skip(1) {
+        let c: Vec<f64> = line.split(',').skip(1).take(2).map(|v| v.parse().unwrap()).collect();
+        assert!((0.5..=1.2).contains(&c[0]) && (5.0..=9.0).contains(&c[1]), "{line}");
+    }
+
+    // A target that does not exist is refused with its name.
+    std::fs::write(&cfg, std::fs::read_to_string(&cfg).unwrap().replace("\"bshin\"", "\"nojoint\"")).unwrap();
+    let (out, _, stderr) = run(maple(&[
+        "train", "--config", cfg.to_str().unwrap(), "--out", tmp.path().join("bad").to_str().unwrap(),
+    ]));
+    assert!(!out.status.success());
+    assert!(stderr.contains("nojoint"), "{stderr}");
+}
