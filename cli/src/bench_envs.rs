@@ -135,7 +135,7 @@ pub fn run(a: BenchEnvsArgs) -> anyhow::Result<ExitCode> {
         let factory = registry.factory(id).with_context(|| {
             format!("{id}: is libmaple_env_mujoco.so next to maple (cargo build --workspace)?")
         })?;
-        let mut m = |f: &dyn Fn() -> anyhow::Result<f64>| -> anyhow::Result<f64> {
+        let m = |f: &dyn Fn() -> anyhow::Result<f64>| -> anyhow::Result<f64> {
             let v: Vec<f64> = (0..runs).map(|_| f()).collect::<anyhow::Result<_>>()?;
             Ok(median(&v))
         };

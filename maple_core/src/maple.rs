@@ -22,6 +22,7 @@ use crate::search::{
 use crate::seed;
 use crate::task::{TaskDistribution, TaskError};
 use crate::trail::RewardMatrix;
+use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
 use std::io::Write;
@@ -945,34 +946,41 @@ pub fn reuse(
             },
         }
     };
-    let mut results = Vec::with_capacity(tasks.len());
-    for i in 0..tasks.len() {
-        let g = choose(i)?;
-        let p = meta.policies.get(g).ok_or_else(|| {
-            MapleError::Grouping(format!("group {g} has no policy in the meta-policy file"))
-        })?;
-        let one = Arc::new(TaskSet::new(
-            set.factory().clone(),
-            vec![Task {
-                params: tasks[i].clone(),
-                feature: features[i].clone(),
-            }],
-        ));
-        let (rets, s) = evaluate_on_tasks(
-            &one,
-            &p.policy,
-            &p.params,
-            &p.normalizer,
-            &features[i..=i],
-            episodes,
-            seed::derive(seed, "test-task", i as u64),
-        )?;
-        steps += s;
-        results.push(ReuseResult {
-            params: tasks[i].clone(),
-            group: g,
-            ret: rets[0],
-        });
-    }
+    // Every test task in parallel, collected in order (results do not depend on threads).
+    let scored: Vec<(ReuseResult, u64)> = (0..tasks.len())
+        .into_par_iter()
+        .map(|i| -> Result<(ReuseResult, u64), MapleError> {
+            let g = choose(i)?;
+            let p = meta.policies.get(g).ok_or_else(|| {
+                MapleError::Grouping(format!("group {g} has no policy in the meta-policy file"))
+            })?;
+            let one = TaskSet::new(
+                set.factory().clone(),
+                vec![Task {
+                    params: tasks[i].clone(),
+                    feature: features[i].clone(),
+                }],
+            );
+            let (rets, s) = evaluate_on_tasks(
+                &one,
+                &p.policy,
+                &p.params,
+                &p.normalizer,
+                &features[i..=i],
+                episodes,
+                seed::derive(seed, "test-task", i as u64),
+            )?;
+            Ok((
+                ReuseResult {
+                    params: tasks[i].clone(),
+                    group: g,
+                    ret: rets[0],
+                },
+                s,
+            ))
+        })
+        .collect::<Result<_, _>>()?;
+    steps += scored.iter().map(|(_, s)| s).sum::<u64>();
+    let results = scored.into_iter().map(|(r, _)| r).collect();
     Ok((results, steps))
 }
