@@ -7,6 +7,7 @@
 pub mod artifact;
 pub mod ddcrp;
 pub mod env;
+pub mod exact;
 pub mod forest;
 pub mod kmeans;
 pub mod maple;

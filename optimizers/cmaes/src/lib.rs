@@ -49,9 +49,7 @@
 //! ```
 #![forbid(unsafe_code)]
 
-mod exact;
-
-use exact::RngState;
+use maple_core::exact::{self, RngState};
 use maple_core::search::{IterReport, Objective, Optimizer, Problem, SearchError};
 use maple_core::seed::Rng;
 use nalgebra::{DMatrix, DVector, SymmetricEigen};

@@ -59,9 +59,7 @@
 //! ```
 #![forbid(unsafe_code)]
 
-mod exact;
-
-use exact::RngState;
+use maple_core::exact::{self, RngState};
 use maple_core::search::{IterReport, Objective, Optimizer, Problem, SearchError};
 use maple_core::seed::Rng;
 use rand::{Rng as _, SeedableRng};

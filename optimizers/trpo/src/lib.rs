@@ -348,21 +348,7 @@ struct TrpoState {
 }
 
 /// `Vec<f64>` as `Vec<u64>` bit patterns.
-mod bits {
-    use serde::{Deserialize, Deserializer, Serialize, Serializer};
-    pub fn serialize<S: Serializer>(v: &[f64], s: S) -> Result<S::Ok, S::Error> {
-        v.iter()
-            .map(|x| x.to_bits())
-            .collect::<Vec<u64>>()
-            .serialize(s)
-    }
-    pub fn deserialize<'de, D: Deserializer<'de>>(d: D) -> Result<Vec<f64>, D::Error> {
-        Ok(Vec::<u64>::deserialize(d)?
-            .into_iter()
-            .map(f64::from_bits)
-            .collect())
-    }
-}
+use maple_core::exact::vec_bits as bits;
 
 /// `Option<f64>` as an `Option<u64>` bit pattern.
 mod bits_opt {

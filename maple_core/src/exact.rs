@@ -1,11 +1,12 @@
 //! Bit-exact serialisation of floats and of the RNG, so that a checkpoint
-//! written as JSON text and read back resumes the run bit for bit.
+//! written as JSON text and read back resumes the run bit for bit (shared by
+//! the optimizer backends' `save_state`).
 //!
 //! Floats are stored as their IEEE-754 bit patterns (`u64`): JSON text
 //! parsing is not guaranteed to round-trip every `f64` to the last bit.
 
-use maple_core::search::SearchError;
-use maple_core::seed::Rng;
+use crate::search::SearchError;
+use crate::seed::Rng;
 use rand::SeedableRng;
 use serde::{Deserialize, Deserializer, Serialize, Serializer};
 
