@@ -1,13 +1,18 @@
 //! `maple bench envs`: env steps/s of the MuJoCo plugin through the ABI (host Registry) against
-//! a raw mujoco-rs loop on the same model in the same process, on 1 and 2 threads, and two
-//! independent processes stepping the raw model (the machine's own parallel limit).
+//! the same env driven directly in-process (`maple_env_mujoco::MujocoEnv` on mujoco-rs: the same
+//! model, observation, reward and resets, no plugin boundary), on 1 and 2 threads, and two
+//! independent processes running the direct loop (the machine's own parallel limit).
 //!
-//! Targets (issue 3): ABI / raw ≥ 0.95 on one thread; 2 threads ≥ 1.8× one thread; the
-//! 2-thread ABI rate ≥ 0.9 of the two-process raw rate. Each figure is the median of `--runs`.
+//! The direct loop does exactly the work of the plugin, so ABI / direct isolates the boundary.
+//! (A bare `mj_step` loop without resets is a different workload: a fallen Humanoid that is
+//! never reset has many contacts and steps several times slower than one reset on termination.)
+//!
+//! Targets (issue 3): ABI / direct ≥ 0.95 on one thread; 2 threads ≥ 1.8× one thread; the
+//! 2-thread ABI rate ≥ 0.9 of the two-process direct rate. Each figure is the median of `--runs`.
 
 use anyhow::{Context, bail};
 use maple_env_mujoco::EnvKind;
-use maple_env_mujoco::bench::{median, on_threads, raw_steps_per_sec};
+use maple_env_mujoco::bench::{actions, env_steps_per_sec, median, on_threads};
 use serde::Serialize;
 use std::path::PathBuf;
 use std::process::{Command, ExitCode, Stdio};
@@ -49,35 +54,44 @@ struct Row {
 }
 
 /// One thread stepping a host env (the ABI path), resetting on termination and truncation.
+/// The plugin through the host: the same task, actions and resets as the direct loop.
 fn abi_rate(
     factory: &dyn maple_core::env::EnvFactory,
+    kind: EnvKind,
     steps: usize,
     seed: u64,
 ) -> anyhow::Result<f64> {
     let spec = factory.spec().clone();
-    let task: Vec<f64> = spec.task_params.iter().map(|p| p.default_value).collect();
-    let mut env = factory.make(&task)?;
+    let mut env = factory.make(&default_task(factory))?;
     let mut obs = vec![0.0; spec.obs_dim];
     let mut terms = vec![0.0; spec.reward_terms.len()];
     let mut a = vec![0.0; spec.act_dim];
-    let mut x = seed.wrapping_mul(0x9E37_79B9_7F4A_7C15) | 1;
+    let mut next = actions(kind, seed);
+    let mut t_ep = 0;
     env.reset(seed, &mut obs)?;
     let start = Instant::now();
     for t in 0..steps {
-        for (i, ai) in a.iter_mut().enumerate() {
-            // xorshift64: cheap pseudo-random actions inside the box.
-            x ^= x << 13;
-            x ^= x >> 7;
-            x ^= x << 17;
-            let u = (x >> 11) as f64 / (1u64 << 53) as f64;
-            *ai = spec.act_low[i] + (spec.act_high[i] - spec.act_low[i]) * u;
-        }
+        next(&mut a);
         let s = env.step(&a, &mut obs, &mut terms)?;
+        t_ep += 1;
         if s.terminated || s.truncated {
             env.reset(seed.wrapping_add(t as u64), &mut obs)?;
+            t_ep = 0;
         }
     }
+    debug_assert!(t_ep < 1000);
     Ok(steps as f64 / start.elapsed().as_secs_f64())
+}
+
+/// Every task parameter at its declared default (Ant's differs from the raw model; see the
+/// plugin README), so both paths step the same model.
+fn default_task(factory: &dyn maple_core::env::EnvFactory) -> Vec<f64> {
+    factory
+        .spec()
+        .task_params
+        .iter()
+        .map(|p| p.default_value)
+        .collect()
 }
 
 fn raw_two_processes(id: &str, steps: usize) -> anyhow::Result<f64> {
@@ -115,7 +129,11 @@ fn raw_two_processes(id: &str, steps: usize) -> anyhow::Result<f64> {
 pub fn run(a: BenchEnvsArgs) -> anyhow::Result<ExitCode> {
     if let Some(id) = &a.raw_worker {
         let kind = EnvKind::from_id(id).with_context(|| format!("unknown env {id}"))?;
-        println!("{}", raw_steps_per_sec(kind, a.steps, 1)?);
+        let factory = maple_env_host::Registry::discover(&a.plugins)?.factory(id)?;
+        println!(
+            "{}",
+            env_steps_per_sec(kind, &default_task(factory.as_ref()), a.steps, 1)?
+        );
         return Ok(ExitCode::SUCCESS);
     }
     let kinds: Vec<EnvKind> = if a.envs.is_empty() {
@@ -140,17 +158,18 @@ pub fn run(a: BenchEnvsArgs) -> anyhow::Result<ExitCode> {
             Ok(median(&v))
         };
         let steps = a.steps;
-        let raw_1t = m(&|| Ok(raw_steps_per_sec(kind, steps, 1)?))?;
-        let abi_1t = m(&|| abi_rate(factory.as_ref(), steps, 1))?;
+        let task = default_task(factory.as_ref());
+        let raw_1t = m(&|| Ok(env_steps_per_sec(kind, &task, steps, 1)?))?;
+        let abi_1t = m(&|| abi_rate(factory.as_ref(), kind, steps, 1))?;
         let raw_2t = m(&|| {
             on_threads(2, |i| {
-                raw_steps_per_sec(kind, steps, i as u64 + 1).map_err(|e| e.to_string())
+                env_steps_per_sec(kind, &task, steps, i as u64 + 1).map_err(|e| e.to_string())
             })
             .map_err(anyhow::Error::msg)
         })?;
         let abi_2t = m(&|| {
             on_threads(2, |i| {
-                abi_rate(factory.as_ref(), steps, i as u64 + 1).map_err(|e| format!("{e:#}"))
+                abi_rate(factory.as_ref(), kind, steps, i as u64 + 1).map_err(|e| format!("{e:#}"))
             })
             .map_err(anyhow::Error::msg)
         })?;
@@ -171,7 +190,7 @@ pub fn run(a: BenchEnvsArgs) -> anyhow::Result<ExitCode> {
         println!("{}", serde_json::to_string_pretty(&rows)?);
     } else {
         println!(
-            "| env | raw 1t | ABI 1t | ABI/raw | raw 2t | ABI 2t | ABI 2t/1t | raw 2 proc | ABI 2t / 2 proc |\n| --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: |"
+            "| env | direct 1t | ABI 1t | ABI/direct | direct 2t | ABI 2t | ABI 2t/1t | direct 2 proc | ABI 2t / 2 proc |\n| --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: |"
         );
         for r in &rows {
             println!(

@@ -27,19 +27,41 @@ fn the_six_paper_envs_load_by_default_and_pass_the_checker() {
     for env in ENVS {
         assert!(ids.contains(&env), "{env} missing from {ids:?}");
         let (out, stdout, stderr) = run(maple(&["envs", "check", env]));
-        assert!(out.status.success(), "{env} fails the checker:\n{stdout}\n{stderr}");
+        assert!(
+            out.status.success(),
+            "{env} fails the checker:\n{stdout}\n{stderr}"
+        );
     }
 }
 
 #[test]
 fn maple_trains_and_reuses_on_half_cheetah_with_each_optimizer() {
     let tmp = temp_dir();
-    for (method, optimizer) in [("maple-p", "cmaes"), ("maple-r", "racos"), ("maple-r", "trpo")] {
+    for (method, optimizer) in [
+        ("maple-p", "cmaes"),
+        ("maple-r", "racos"),
+        ("maple-r", "trpo"),
+    ] {
         let dir = tmp.path().join(format!("{method}-{optimizer}"));
         let (out, stdout, stderr) = run(maple(&[
-            "train", "--env", "HalfCheetah-v5", "--method", method, "--optimizer", optimizer,
-            "--train-tasks", "3", "--depth", "1", "--iterations", "1", "--seed", "2", "--json",
-            "--out", dir.to_str().unwrap(),
+            "train",
+            "--env",
+            "HalfCheetah-v5",
+            "--method",
+            method,
+            "--optimizer",
+            optimizer,
+            "--train-tasks",
+            "3",
+            "--depth",
+            "1",
+            "--iterations",
+            "1",
+            "--seed",
+            "2",
+            "--json",
+            "--out",
+            dir.to_str().unwrap(),
         ]));
         assert!(out.status.success(), "{method}/{optimizer}: {stderr}");
         let s: Value = serde_json::from_str(&stdout).unwrap();
@@ -47,7 +69,12 @@ fn maple_trains_and_reuses_on_half_cheetah_with_each_optimizer() {
         // Episodes are 1000 steps long (no termination in HalfCheetah).
         assert_eq!(s["env_steps"].as_u64().unwrap() % 1000, 0, "{s}");
         let (out, stdout, stderr) = run(maple(&[
-            "reuse", "--run", dir.to_str().unwrap(), "--test-tasks", "2", "--json",
+            "reuse",
+            "--run",
+            dir.to_str().unwrap(),
+            "--test-tasks",
+            "2",
+            "--json",
         ]));
         assert!(out.status.success(), "{stderr}");
         let r: Value = serde_json::from_str(&stdout).unwrap();
@@ -85,20 +112,42 @@ high = 9.0
     .unwrap();
     let dir = tmp.path().join("run");
     let (out, _, stderr) = run(maple(&[
-        "train", "--config", cfg.to_str().unwrap(), "--out", dir.to_str().unwrap(),
+        "train",
+        "--config",
+        cfg.to_str().unwrap(),
+        "--out",
+        dir.to_str().unwrap(),
     ]));
     assert!(out.status.success(), "{stderr}");
     let tasks = std::fs::read_to_string(dir.join("train_tasks.csv")).unwrap();
     assert!(tasks.starts_with("task,bshin_upper,torso_mass,"), "{tasks}");
     for line in tasks.lines().skip(1) {
-        let c: Vec<f64> = line.split(',').skip(1).take(2).map(|v| v.parse().unwrap()).collect();
-        assert!((0.5..=1.2).contains(&c[0]) && (5.0..=9.0).contains(&c[1]), "{line}");
+        let c: Vec<f64> = line
+            .split(',')
+            .skip(1)
+            .take(2)
+            .map(|v| v.parse().unwrap())
+            .collect();
+        assert!(
+            (0.5..=1.2).contains(&c[0]) && (5.0..=9.0).contains(&c[1]),
+            "{line}"
+        );
     }
 
     // A target that does not exist is refused with its name.
-    std::fs::write(&cfg, std::fs::read_to_string(&cfg).unwrap().replace("\"bshin\"", "\"nojoint\"")).unwrap();
+    std::fs::write(
+        &cfg,
+        std::fs::read_to_string(&cfg)
+            .unwrap()
+            .replace("\"bshin\"", "\"nojoint\""),
+    )
+    .unwrap();
     let (out, _, stderr) = run(maple(&[
-        "train", "--config", cfg.to_str().unwrap(), "--out", tmp.path().join("bad").to_str().unwrap(),
+        "train",
+        "--config",
+        cfg.to_str().unwrap(),
+        "--out",
+        tmp.path().join("bad").to_str().unwrap(),
     ]));
     assert!(!out.status.success());
     assert!(stderr.contains("nojoint"), "{stderr}");

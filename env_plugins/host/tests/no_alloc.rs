@@ -57,7 +57,10 @@ fn stepping_through_the_host_does_not_allocate() {
     // The counter works: a deliberate allocation is seen.
     COUNTING.with(|c| c.set(true));
     drop(std::hint::black_box(vec![0u8; 16]));
-    assert!(ALLOCS.swap(0, Ordering::Relaxed) >= 1, "the counting allocator counts");
+    assert!(
+        ALLOCS.swap(0, Ordering::Relaxed) >= 1,
+        "the counting allocator counts"
+    );
     for t in 0..25 {
         let a = [f64::from(t % 3) - 1.0, 5.0]; // the second value is clipped
         env.step(&a, &mut obs, &mut terms).unwrap();

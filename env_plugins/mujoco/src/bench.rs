@@ -13,7 +13,8 @@ use std::time::Instant;
 /// Episode length of the raw loop: it resets every 1000 steps, as the time limit would.
 const EPISODE: usize = 1000;
 
-fn actions(kind: EnvKind, seed: u64) -> impl FnMut(&mut [f64]) {
+/// Uniform random actions inside the bounds, seeded; the same stream for every path measured.
+pub fn actions(kind: EnvKind, seed: u64) -> impl FnMut(&mut [f64]) {
     let (lo, hi) = kind.action_bounds();
     let mut rng = SplitMix64::new(seed);
     move |a: &mut [f64]| {
@@ -46,17 +47,27 @@ pub fn raw_steps_per_sec(kind: EnvKind, steps: usize, seed: u64) -> Result<f64, 
     Ok(steps as f64 / start.elapsed().as_secs_f64())
 }
 
-/// [`MujocoEnv`] called directly (observation and reward included, no ABI), resetting on
-/// termination and every 1000 steps.
-pub fn env_steps_per_sec(kind: EnvKind, steps: usize, seed: u64) -> Result<f64, MujocoEnvError> {
-    let mut env = MujocoEnv::new(kind)?;
+/// [`MujocoEnv`] called directly (observation and reward included, no ABI) for task
+/// parameters `task` (empty = the unmodified model), resetting on termination and every
+/// 1000 steps: the same work the plugin does behind the ABI.
+pub fn env_steps_per_sec(
+    kind: EnvKind,
+    task: &[f64],
+    steps: usize,
+    seed: u64,
+) -> Result<f64, MujocoEnvError> {
+    let mut env = if task.is_empty() {
+        MujocoEnv::new(kind)?
+    } else {
+        MujocoEnv::with_task(kind, task, None)?
+    };
     let mut obs = vec![0.0; kind.obs_dim()];
     let mut terms = vec![0.0; kind.reward_terms().len()];
     let mut next = actions(kind, seed);
     let mut a = vec![0.0; kind.action_bounds().0.len()];
-    let start = Instant::now();
     let mut t_ep = 0;
     env.reset(seed, &mut obs)?;
+    let start = Instant::now();
     for t in 0..steps {
         next(&mut a);
         let out = env.step(&a, &mut obs, &mut terms)?;
