@@ -136,8 +136,8 @@ impl RunConfig {
                 "the lstm baseline cannot be trained with trpo (it needs backpropagation through time, which maple-trpo does not implement); use --optimizer cmaes or racos"
             );
         }
-        if !(self.checkpoint_secs >= 0.0) {
-            bail!("checkpoint_secs must be >= 0");
+        if self.checkpoint_secs.is_nan() || self.checkpoint_secs < 0.0 {
+            bail!("checkpoint_secs must be a number >= 0");
         }
         Ok(Resolved {
             maple: MapleConfig {
@@ -149,9 +149,9 @@ impl RunConfig {
                 policy,
                 lstm_hidden: self.lstm_hidden,
                 eval_episodes: self.eval_episodes,
-                ddcrp: self.ddcrp.clone(),
+                ddcrp: self.ddcrp,
                 kmeans_restarts: self.kmeans_restarts,
-                forest: self.forest.clone(),
+                forest: self.forest,
                 problem: self.problem.clone(),
                 seed: self.seed,
                 checkpoint_secs: self.checkpoint_secs,

@@ -209,7 +209,7 @@ mod tests {
             distribution: TaskDistribution::from_params(vec![TaskParamSpec {
                 name: "goal_angle".into(),
                 low: 0.0,
-                high: 6.28,
+                high: 6.0,
                 default_value: 0.0,
             }])
             .unwrap(),

@@ -273,10 +273,11 @@ fn write_message(msg: &str, buf: *mut c_char, len: usize) -> usize {
     msg.len()
 }
 
-/// Body of the generated `create`.
+/// Body of the generated `create` (its arguments are the C function's, one to one).
 ///
 /// # Safety
 /// Pointers as documented for `create` in `maple_env.h`.
+#[allow(clippy::too_many_arguments)]
 pub unsafe fn create_impl<P: Plugin>(
     tables: &Tables,
     env_index: u32,
@@ -403,8 +404,8 @@ pub unsafe fn step_impl(
             // SAFETY: writable outputs from the host.
             unsafe {
                 *reward = s.reward;
-                *flags = u32::from(s.terminated) * MAPLE_STEP_TERMINATED
-                    | u32::from(s.truncated) * MAPLE_STEP_TRUNCATED;
+                *flags = (u32::from(s.terminated) * MAPLE_STEP_TERMINATED)
+                    | (u32::from(s.truncated) * MAPLE_STEP_TRUNCATED);
             }
         })
     });

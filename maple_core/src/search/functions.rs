@@ -109,7 +109,7 @@ mod tests {
         let x = vec![0.2; 10];
         assert!(TestFunction::Sphere.value(&x).abs() < 1e-15);
         assert!(TestFunction::Ackley.value(&x).abs() < 1e-12);
-        assert!(TestFunction::Ackley.value(&vec![0.0; 10]) > 0.5);
+        assert!(TestFunction::Ackley.value(&[0.0; 10]) > 0.5);
     }
 
     #[test]
