@@ -49,6 +49,8 @@ fn ticks(lo: f64, hi: f64) -> Vec<f64> {
 }
 
 fn fmt_tick(v: f64) -> String {
+    // Ticks computed as k·step can land on -0.0; print it as 0.
+    let v = if v.abs() < 1e-12 { 0.0 } else { v };
     if v.abs() >= 1e5 || (v != 0.0 && v.abs() < 1e-3) {
         format!("{v:.1e}")
     } else if v.fract().abs() < 1e-9 {
