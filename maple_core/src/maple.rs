@@ -406,13 +406,18 @@ impl<'a> Trainer<'a> {
         );
         let mut optimizer =
             (self.make_optimizer)(seed::derive(run_seed, "optimizer", 0)).map_err(search_err)?;
-        let (done, elapsed, history) = match self.checkpoint.current.take() {
-            Some(cur) if cur.label == label => {
+        // Runs happen in a fixed order, so the interrupted run is the first unfinished one.
+        let resumed = self
+            .checkpoint
+            .current
+            .take_if(|cur| cur.label == label);
+        let (done, elapsed, history) = match resumed {
+            Some(cur) => {
                 optimizer.load_state(cur.optimizer).map_err(search_err)?;
                 problem.restore(cur.problem);
                 (cur.iterations, cur.elapsed, cur.history)
             }
-            _ => (0, 0.0, Vec::new()),
+            None => (0, 0.0, Vec::new()),
         };
         reporter.begin_run(label, budget.max_iterations.unwrap_or(0), done);
         let mut observer = RunObserver {
