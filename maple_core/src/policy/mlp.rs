@@ -54,25 +54,37 @@ impl Mlp {
 
     /// Forward pass: writes the output layer into `out`.
     pub fn forward(&self, params: &[f64], input: &[f64], st: &mut PolicyState, out: &mut [f64]) {
-        let layers = self.sizes.len() - 1;
-        let (mut cur, mut next) = (&mut st.buf_a, &mut st.buf_b);
-        cur[..input.len()].copy_from_slice(input);
-        let mut off = 0;
-        for l in 0..layers {
-            let (n_in, n_out) = (self.sizes[l], self.sizes[l + 1]);
-            let w = &params[off..off + n_in * n_out];
-            let b = &params[off + n_in * n_out..off + n_in * n_out + n_out];
-            off += n_in * n_out + n_out;
-            let last = l + 1 == layers;
-            let dst: &mut [f64] = if last { out } else { &mut next[..n_out] };
-            for (o, d) in dst.iter_mut().enumerate() {
-                let row = &w[o * n_in..(o + 1) * n_in];
-                let s: f64 = row.iter().zip(&cur[..n_in]).map(|(a, x)| a * x).sum();
-                *d = if last { s + b[o] } else { (s + b[o]).tanh() };
-            }
-            if !last {
-                std::mem::swap(&mut cur, &mut next);
-            }
+        forward(&self.sizes, params, input, st, out);
+    }
+}
+
+/// Forward pass through layers `sizes` = `[input, hidden.., output]`; writes the
+/// output layer into `out`. Allocation-free (the buffers live in `st`).
+pub(crate) fn forward(
+    sizes: &[usize],
+    params: &[f64],
+    input: &[f64],
+    st: &mut PolicyState,
+    out: &mut [f64],
+) {
+    let layers = sizes.len() - 1;
+    let (mut cur, mut next) = (&mut st.buf_a, &mut st.buf_b);
+    cur[..input.len()].copy_from_slice(input);
+    let mut off = 0;
+    for l in 0..layers {
+        let (n_in, n_out) = (sizes[l], sizes[l + 1]);
+        let w = &params[off..off + n_in * n_out];
+        let b = &params[off + n_in * n_out..off + n_in * n_out + n_out];
+        off += n_in * n_out + n_out;
+        let last = l + 1 == layers;
+        let dst: &mut [f64] = if last { out } else { &mut next[..n_out] };
+        for (o, d) in dst.iter_mut().enumerate() {
+            let row = &w[o * n_in..(o + 1) * n_in];
+            let s: f64 = row.iter().zip(&cur[..n_in]).map(|(a, x)| a * x).sum();
+            *d = if last { s + b[o] } else { (s + b[o]).tanh() };
+        }
+        if !last {
+            std::mem::swap(&mut cur, &mut next);
         }
     }
 }

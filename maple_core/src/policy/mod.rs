@@ -109,6 +109,8 @@ pub struct Policy {
 /// acting allocates nothing.
 #[derive(Debug, Clone)]
 pub struct PolicyState {
+    /// Layer sizes of the feed-forward network (empty for the LSTM), computed once per episode.
+    pub(crate) sizes: Vec<usize>,
     pub(crate) buf_a: Vec<f64>,
     pub(crate) buf_b: Vec<f64>,
     pub(crate) h: Vec<f64>,
@@ -197,6 +199,7 @@ impl Policy {
             _ => 0,
         };
         PolicyState {
+            sizes: self.mlp().map(|m| m.sizes).unwrap_or_default(),
             buf_a: vec![0.0; width],
             buf_b: vec![0.0; width],
             h: vec![0.0; h],
@@ -210,10 +213,12 @@ impl Policy {
         match &self.arch {
             PolicyArch::Lstm { hidden } => Lstm::new(self.input_dim(), *hidden, self.act_dim)
                 .step(params, input, state, action),
-            _ => self
-                .mlp()
-                .expect("feed-forward arch has an MLP")
-                .forward(params, input, state, action),
+            _ => {
+                // The sizes live in the state so that a step allocates nothing.
+                let sizes = std::mem::take(&mut state.sizes);
+                mlp::forward(&sizes, params, input, state, action);
+                state.sizes = sizes;
+            }
         }
     }
 }
