@@ -407,10 +407,7 @@ impl<'a> Trainer<'a> {
         let mut optimizer =
             (self.make_optimizer)(seed::derive(run_seed, "optimizer", 0)).map_err(search_err)?;
         // Runs happen in a fixed order, so the interrupted run is the first unfinished one.
-        let resumed = self
-            .checkpoint
-            .current
-            .take_if(|cur| cur.label == label);
+        let resumed = self.checkpoint.current.take_if(|cur| cur.label == label);
         let (done, elapsed, history) = match resumed {
             Some(cur) => {
                 optimizer.load_state(cur.optimizer).map_err(search_err)?;
