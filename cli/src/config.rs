@@ -185,14 +185,9 @@ impl RunConfig {
         }
     }
 
-    /// The task distribution of the run.
+    /// The task distribution of the run. An env without task parameters has
+    /// one task (every "task" is the env itself): plain single-task RL.
     pub fn distribution(&self, spec: &EnvSpec) -> anyhow::Result<TaskDistribution> {
-        if spec.task_params.is_empty() {
-            bail!(
-                "env {} has no task parameters, so there is no task distribution to learn over",
-                spec.id
-            );
-        }
         Ok(TaskDistribution::from_params(spec.task_params.clone())?)
     }
 }

@@ -331,3 +331,46 @@ fn damaged_artifacts_and_bad_settings_are_refused_with_their_reason() {
         assert!(stderr.contains(needle), "{flag} {value}: {stderr}");
     }
 }
+
+#[test]
+fn a_failing_env_ends_training_with_its_reason_and_keeps_the_checkpoint() {
+    let tmp = temp_dir();
+    let bad = maple_tests::cdylib("maple_bad_plugin_fixture");
+    for (env, needle) in [
+        ("BadNaN-v0", "non-finite"),
+        ("BadError-v0", "deliberate simulation failure"),
+        ("BadPanic-v0", "deliberate panic"),
+    ] {
+        let dir = tmp.path().join(env);
+        let (out, _, stderr) = run(maple(&[
+            "train",
+            "--env",
+            env,
+            "--method",
+            "single",
+            "--optimizer",
+            "cmaes",
+            "--train-tasks",
+            "1",
+            "--iterations",
+            "3",
+            "--plugin",
+            bad.to_str().unwrap(),
+            "--out",
+            dir.to_str().unwrap(),
+        ]));
+        assert!(
+            !out.status.success(),
+            "{env}: training on a broken env succeeded"
+        );
+        assert!(
+            stderr.contains(needle) && stderr.contains(env),
+            "{env}: {stderr}"
+        );
+        assert!(
+            !stderr.contains("panicked at") && !stderr.contains("stack backtrace"),
+            "{env}: {stderr}"
+        );
+        assert_eq!(out.status.code(), Some(1), "{env}: {stderr}");
+    }
+}
