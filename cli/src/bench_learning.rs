@@ -3,18 +3,14 @@
 //! CSV, an SVG (episodes on the x axis) and a table of final returns.
 
 use crate::config::RunConfig;
-use crate::optimizers;
 use crate::plots::{self, Series};
 use crate::plugins::PluginArgs;
-use crate::progress::Progress;
 use anyhow::Context;
 use maple_core::env::TaskParamSpec;
-use maple_core::maple::Trainer;
 use maple_core::task::TaskDistribution;
 use std::fmt::Write as _;
 use std::path::PathBuf;
 use std::process::ExitCode;
-use std::time::Instant;
 
 #[derive(clap::Args)]
 pub struct BenchLearningArgs {
@@ -117,21 +113,8 @@ pub fn run(a: BenchLearningArgs) -> anyhow::Result<ExitCode> {
                 &dir.join("config.json"),
                 &serde_json::to_string_pretty(&cfg)?,
             )?;
-            let make =
-                |s: u64| optimizers::make(&resolved.optimizer, &resolved.optimizer_settings, s);
-            let mut trainer = Trainer::new(
-                resolved.maple.clone(),
-                factory,
-                distribution,
-                &make,
-                &dir,
-                serde_json::to_value(&cfg)?,
-            )?;
-            let start = Instant::now();
-            let mut progress = Progress::new();
-            let out = pool.install(|| trainer.train(&mut progress))?;
-            progress.finish();
-            let wall = start.elapsed().as_secs_f64();
+            let (out, wall) =
+                crate::train::train_in(&cfg, &resolved, factory, distribution, &dir, false, &pool)?;
             crate::train::write_run_folder(&dir, &cfg, &out, wall)?;
             let run = &out.runs["single-0"];
             for h in &run.history {

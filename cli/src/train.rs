@@ -125,31 +125,19 @@ pub fn run(args: TrainArgs) -> anyhow::Result<ExitCode> {
     let registry = crate::plugins::registry(&args.plugins)?;
     let factory = cfg.factory(&registry)?;
     let distribution = cfg.distribution(factory.spec())?;
-    let make =
-        |seed: u64| optimizers::make(&resolved.optimizer, &resolved.optimizer_settings, seed);
-    let mut trainer = Trainer::new(
-        resolved.maple.clone(),
-        factory,
-        distribution,
-        &make,
-        &dir,
-        serde_json::to_value(&cfg)?,
-    )?;
-    if resuming && !trainer.resume()? {
-        eprintln!(
-            "note: {} has no checkpoint; starting from the beginning",
-            dir.display()
-        );
-    }
     let pool = rayon::ThreadPoolBuilder::new()
         .num_threads(cfg.threads)
         .build()
         .context("cannot start worker threads")?;
-    let start = Instant::now();
-    let mut progress = Progress::new();
-    let outcome = pool.install(|| trainer.train(&mut progress))?;
-    progress.finish();
-    let wall = start.elapsed().as_secs_f64();
+    let (outcome, wall) = train_in(
+        &cfg,
+        &resolved,
+        factory,
+        distribution,
+        &dir,
+        resuming,
+        &pool,
+    )?;
     let summary = write_run_folder(&dir, &cfg, &outcome, wall)?;
     if args.json {
         println!("{}", serde_json::to_string_pretty(&summary)?);
@@ -168,6 +156,40 @@ pub fn run(args: TrainArgs) -> anyhow::Result<ExitCode> {
         println!("run folder: {}", dir.display());
     }
     Ok(ExitCode::SUCCESS)
+}
+
+/// Train `cfg` into `dir` on `pool` (resuming from its checkpoint if asked);
+/// the outcome and the wall time in seconds.
+pub(crate) fn train_in(
+    cfg: &RunConfig,
+    resolved: &crate::config::Resolved,
+    factory: std::sync::Arc<dyn maple_core::env::EnvFactory>,
+    distribution: maple_core::task::TaskDistribution,
+    dir: &Path,
+    resuming: bool,
+    pool: &rayon::ThreadPool,
+) -> anyhow::Result<(TrainOutcome, f64)> {
+    let make =
+        |seed: u64| optimizers::make(&resolved.optimizer, &resolved.optimizer_settings, seed);
+    let mut trainer = Trainer::new(
+        resolved.maple.clone(),
+        factory,
+        distribution,
+        &make,
+        dir,
+        serde_json::to_value(cfg)?,
+    )?;
+    if resuming && !trainer.resume()? {
+        eprintln!(
+            "note: {} has no checkpoint; starting from the beginning",
+            dir.display()
+        );
+    }
+    let start = Instant::now();
+    let mut progress = Progress::new();
+    let outcome = pool.install(|| trainer.train(&mut progress))?;
+    progress.finish();
+    Ok((outcome, start.elapsed().as_secs_f64()))
 }
 
 pub(crate) fn mean(v: &[f64]) -> f64 {
