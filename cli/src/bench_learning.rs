@@ -116,7 +116,7 @@ pub fn run(a: BenchLearningArgs) -> anyhow::Result<ExitCode> {
             let (out, wall) =
                 crate::train::train_in(&cfg, &resolved, factory, distribution, &dir, false, &pool)?;
             crate::train::write_run_folder(&dir, &cfg, &out, wall)?;
-            let run = &out.runs["single-0"];
+            let run = &out.searches["single-0"];
             for h in &run.history {
                 let _ = writeln!(
                     csv,

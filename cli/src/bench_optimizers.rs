@@ -1,8 +1,8 @@
 //! `maple bench optimizers`: an optimizer's own time per 1,000 samples on
 //! ZOOpt's shifted Sphere/Ackley, the objective's time excluded.
 //!
-//! The test function is wrapped in a timing objective: the time spent inside
-//! `evaluate` is measured and subtracted from the executor's wall time, so the
+//! The executor's guard times every call into the test function; that time is
+//! subtracted from the wall time, so the
 //! figure is what the optimizer itself costs (sampling, learning, updates, the
 //! executor's bookkeeping). `scripts/bench_optimizers.py` prints the same
 //! measure for ZOOpt and pycma.
@@ -10,11 +10,11 @@
 use anyhow::{Context, bail};
 use maple_cmaes::{CmaEs, CmaEsConfig, CmaMode};
 use maple_core::search::functions::{FunctionProblem, TestFunction};
-use maple_core::search::{Budget, Counts, Executor, Objective, Optimizer, Problem, SearchError};
+use maple_core::search::{Budget, Executor, Optimizer};
 use maple_racos::{Racos, RacosConfig, RacosMode};
 use serde::Serialize;
 use std::process::ExitCode;
-use std::time::{Duration, Instant};
+use std::time::Instant;
 
 /// The optimizer names this bench knows.
 const NAMES: &str = "cmaes, cmaes-full, sep-cmaes, racos, sracos, racos-parallel";
@@ -40,45 +40,6 @@ pub struct BenchOptimizersArgs {
     /// Print JSON instead of text.
     #[arg(long)]
     json: bool,
-}
-
-/// A test function that times its own evaluations.
-struct TimedProblem {
-    inner: FunctionProblem,
-    in_objective: Duration,
-}
-
-impl Objective for TimedProblem {
-    fn dim(&self) -> usize {
-        self.inner.dim()
-    }
-    fn bounds(&self) -> (Vec<f64>, Vec<f64>) {
-        self.inner.bounds()
-    }
-    fn initial_point(&self) -> Vec<f64> {
-        self.inner.initial_point()
-    }
-    fn initial_step(&self) -> f64 {
-        self.inner.initial_step()
-    }
-    fn evaluate(&mut self, candidates: &[Vec<f64>]) -> Result<Vec<f64>, SearchError> {
-        let t = Instant::now();
-        let out = self.inner.evaluate(candidates);
-        self.in_objective += t.elapsed();
-        out
-    }
-}
-
-impl Problem for TimedProblem {
-    fn objective(&mut self) -> Option<&mut dyn Objective> {
-        Some(self)
-    }
-    fn counts(&self) -> Counts {
-        self.inner.counts()
-    }
-    fn set_evaluation_limit(&mut self, remaining: Option<u64>) {
-        self.inner.set_evaluation_limit(remaining);
-    }
 }
 
 /// Build a benchmarked optimizer by its bench name.
@@ -129,14 +90,13 @@ pub fn run(a: BenchOptimizersArgs) -> anyhow::Result<ExitCode> {
         bail!("--dim must be at least 1");
     }
     let mut opt = make(&a.optimizer, a.seed, a.budget)?;
-    let mut problem = TimedProblem {
-        inner: FunctionProblem::new(function, a.dim),
-        in_objective: Duration::ZERO,
-    };
+    let mut problem = FunctionProblem::new(function, a.dim);
     let start = Instant::now();
-    let result = Executor::new(Budget::evaluations(a.budget)).run(opt.as_mut(), &mut problem)?;
+    let result =
+        Executor::new(Budget::evaluations(a.budget)).optimize(opt.as_mut(), &mut problem)?;
     let wall = start.elapsed().as_secs_f64();
-    let objective_s = problem.in_objective.as_secs_f64();
+    // The executor's guard times every call into the objective.
+    let objective_s = result.objective_time;
     let evaluations = result.counts.evaluations;
     let report = Report {
         optimizer: a.optimizer.clone(),

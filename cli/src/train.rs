@@ -228,7 +228,7 @@ pub(crate) fn write_run_folder(
     let mut csv = String::from(
         "run,iteration,evaluations,episodes,env_steps,best_return,mean_return,wall_time\n",
     );
-    for (label, run) in &out.runs {
+    for (label, run) in &out.searches {
         for h in &run.history {
             let _ = writeln!(
                 csv,

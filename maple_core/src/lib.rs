@@ -17,4 +17,3 @@ pub mod rollout;
 pub mod search;
 pub mod seed;
 pub mod task;
-pub mod trail;

@@ -4,7 +4,7 @@
 //! It offers both capabilities: a black-box objective (cost = −mean return of
 //! the deterministic policy over the tasks, for CMA-ES and RACOS) and a
 //! trajectory source (Gaussian episodes over the tasks, for TRPO). It counts
-//! every evaluation, episode and env step, and owns the observation
+//! every episode and env step (the executor counts evaluations), and owns the observation
 //! normaliser, folding each iteration's statistics in at `end_iteration`.
 //!
 //! Seeds: the `k`-th call to `evaluate` uses episode seeds derived from
@@ -57,7 +57,6 @@ pub struct PolicyProblem {
     initial: Vec<f64>,
     seed: u64,
     state: ProblemState,
-    limit: Option<u64>,
 }
 
 impl PolicyProblem {
@@ -82,7 +81,6 @@ impl PolicyProblem {
             config,
             initial,
             seed,
-            limit: None,
         }
     }
 
@@ -190,17 +188,7 @@ impl Objective for PolicyProblem {
         0.3 * self.config.param_bound
     }
     fn evaluate(&mut self, candidates: &[Vec<f64>]) -> Result<Vec<f64>, SearchError> {
-        if let Some(l) = self.limit {
-            if candidates.len() as u64 > l {
-                return Err(SearchError::BudgetExhausted);
-            }
-            self.limit = Some(l - candidates.len() as u64);
-        }
-        for c in candidates {
-            self.policy
-                .check_params(c)
-                .map_err(|e| SearchError::Other(e.to_string()))?;
-        }
+        // Lengths, budget and finiteness are the executor's guard's to check.
         let call_seed = self.next_call_seed("evaluate");
         let (m, e) = (self.tasks.len(), self.config.episodes_per_task);
         let per_candidate = m * e;
@@ -220,15 +208,10 @@ impl Objective for PolicyProblem {
         )?;
         let outs: Vec<EpisodeOutcome> = outs.into_iter().map(|(o, _)| o).collect();
         self.account(&outs);
-        self.state.counts.evaluations += candidates.len() as u64;
-        let costs: Vec<f64> = outs
+        Ok(outs
             .chunks(per_candidate)
             .map(|c| -c.iter().map(|o| o.ret).sum::<f64>() / per_candidate as f64)
-            .collect();
-        if let Some((i, v)) = costs.iter().enumerate().find(|(_, v)| !v.is_finite()) {
-            return Err(SearchError::NonFinite(*v, i));
-        }
-        Ok(costs)
+            .collect())
     }
 }
 
@@ -297,6 +280,9 @@ impl Problem for PolicyProblem {
     fn objective(&mut self) -> Option<&mut dyn Objective> {
         Some(self)
     }
+    fn objective_ref(&self) -> Option<&dyn Objective> {
+        Some(self)
+    }
     fn trajectories(&mut self) -> Option<&mut dyn TrajectorySource> {
         Some(self)
     }
@@ -309,9 +295,6 @@ impl Problem for PolicyProblem {
             RunningStats::new(self.policy.obs_dim),
         );
         self.state.normalizer.update(&pending);
-    }
-    fn set_evaluation_limit(&mut self, remaining: Option<u64>) {
-        self.limit = remaining;
     }
     fn save_state(&self) -> Option<serde_json::Value> {
         serde_json::to_value(&self.state).ok()

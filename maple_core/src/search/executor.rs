@@ -1,18 +1,25 @@
 //! The executor: the one loop every optimizer runs in.
 //!
-//! It checks the budgets between iterations, gives the problem the remaining
-//! evaluation budget so that a batch never exceeds it, times the run, and
-//! hands one [`IterRecord`] per iteration to every observer.
+//! Its life cycle is argmin's: [`Optimizer::init`] once on a fresh search (never
+//! on resume, where [`Optimizer::load_state`] has restored the state), then
+//! [`Optimizer::next_iter`] until a budget or a stop criterion is met. Between
+//! the optimizer and the problem it puts one [`Guard`](super::guard), which
+//! enforces the evaluation budget, validates every cost, counts evaluations
+//! and times the objective, so no backend and no problem repeats those checks.
+//! After every iteration it hands one [`IterRecord`] to each observer and,
+//! when due, a [`Snapshot`] to the checkpointer; an error from either stops
+//! the search at once.
 
+use super::guard::Guard;
 use super::{Counts, IterReport, Optimizer, Problem, SearchError};
 use serde::{Deserialize, Serialize};
 use std::time::{Duration, Instant};
 
-/// Limits on a run; `None` = no limit. At least one should be set.
+/// Limits on a search; `None` = no limit. At least one should be set.
 ///
 /// The evaluation budget is exact (batches that would exceed it are refused).
 /// Episode, env-step and wall-time budgets are checked between iterations, so
-/// a run may pass them by at most one iteration's worth.
+/// a search may pass them by at most one iteration's worth.
 #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
 pub struct Budget {
     pub max_iterations: Option<u64>,
@@ -41,7 +48,7 @@ impl Budget {
     }
 }
 
-/// Why a run stopped.
+/// Why a search stopped.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum StopReason {
@@ -69,7 +76,7 @@ impl std::fmt::Display for StopReason {
     }
 }
 
-/// One line of the run log: everything known after an iteration.
+/// One line of the search log: everything known after an iteration.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct IterRecord {
     /// 1-based iteration number.
@@ -79,47 +86,73 @@ pub struct IterRecord {
     pub env_steps: u64,
     pub best_cost: f64,
     pub mean_cost: f64,
-    /// Seconds since the run started (excluding time before a resume).
+    /// Seconds since the search started (including time before a resume).
     pub wall_time: f64,
     pub metrics: Vec<(String, f64)>,
 }
 
-/// Receives every iteration record (progress bars, JSON-lines logs, checkpoints).
+/// Receives every iteration record (progress bars, JSON-lines logs).
 ///
-/// Observers see the optimizer and the problem after the iteration, so a
-/// checkpointing observer can save both states at an iteration boundary.
+/// Observers see the optimizer and the problem after the iteration. An error
+/// stops the search at once and is returned by [`Executor::optimize`].
 pub trait Observer {
-    fn observe(&mut self, record: &IterRecord, optimizer: &dyn Optimizer, problem: &dyn Problem);
+    fn observe(
+        &mut self,
+        record: &IterRecord,
+        optimizer: &dyn Optimizer,
+        problem: &dyn Problem,
+    ) -> Result<(), SearchError>;
 }
 
-/// How a run ended.
+/// What a checkpoint holds of a search at an iteration boundary: enough for
+/// [`Executor::resume`] plus [`Optimizer::load_state`] to continue it exactly.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Snapshot<'a> {
+    /// Every record so far (the last one is the boundary).
+    pub history: &'a [IterRecord],
+    /// [`Optimizer::save_state`].
+    pub optimizer: serde_json::Value,
+    /// [`Problem::save_state`].
+    pub problem: Option<serde_json::Value>,
+}
+
+/// Writes checkpoints; the executor decides when (see [`Executor::checkpoint`]).
+pub trait Checkpointer {
+    /// Store `snapshot` durably; an error stops the search at once.
+    fn save(&mut self, snapshot: Snapshot<'_>) -> Result<(), SearchError>;
+}
+
+/// How a search ended.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct RunResult {
+pub struct SearchResult {
     pub best_params: Vec<f64>,
     pub best_cost: f64,
     pub stop_reason: StopReason,
     pub iterations: u64,
     pub counts: Counts,
     pub wall_time: f64,
+    /// Seconds spent inside [`super::Objective::evaluate`] (this session only).
+    pub objective_time: f64,
+    /// Every record, including those before a resume.
     pub history: Vec<IterRecord>,
 }
 
-/// Owns the loop: budgets, termination and observers.
+/// Owns the loop: initialisation, budgets, termination, observers, checkpoints.
 pub struct Executor<'o> {
     budget: Budget,
     observers: Vec<&'o mut dyn Observer>,
-    start_iteration: u64,
-    elapsed_offset: f64,
+    checkpointer: Option<(&'o mut dyn Checkpointer, Duration)>,
+    history: Vec<IterRecord>,
 }
 
 impl<'o> Executor<'o> {
-    /// An executor with the given budget and no observers.
+    /// An executor with the given budget, no observers and no checkpoints.
     pub fn new(budget: Budget) -> Self {
         Self {
             budget,
             observers: Vec::new(),
-            start_iteration: 0,
-            elapsed_offset: 0.0,
+            checkpointer: None,
+            history: Vec::new(),
         }
     }
 
@@ -129,17 +162,23 @@ impl<'o> Executor<'o> {
         self
     }
 
-    /// Continue a resumed run: the first iteration run is `done + 1`, and the
-    /// iteration budget counts the `done` ones.
-    /// `elapsed` is the wall time (s) the interrupted run had used; it is added
-    /// to every record's `wall_time`.
-    pub fn resume_after(mut self, done: u64, elapsed: f64) -> Self {
-        self.start_iteration = done;
-        self.elapsed_offset = elapsed;
+    /// Checkpoint through `checkpointer` after an iteration once `every` has
+    /// passed since the last one (`Duration::ZERO`: after every iteration).
+    pub fn checkpoint(mut self, checkpointer: &'o mut dyn Checkpointer, every: Duration) -> Self {
+        self.checkpointer = Some((checkpointer, every));
         self
     }
 
-    fn exhausted(&self, iteration: u64, counts: Counts, elapsed: Duration) -> Option<StopReason> {
+    /// Continue a search whose optimizer and problem states were restored
+    /// from a checkpoint taken after the last record of `history`: the next
+    /// iteration is numbered after it, the budgets count what it did, its wall
+    /// time is added to the new records', and [`Optimizer::init`] is not called.
+    pub fn resume(mut self, history: Vec<IterRecord>) -> Self {
+        self.history = history;
+        self
+    }
+
+    fn exhausted(&self, iteration: u64, counts: Counts, elapsed: f64) -> Option<StopReason> {
         let b = &self.budget;
         if b.max_iterations.is_some_and(|m| iteration >= m) {
             return Some(StopReason::MaxIterations);
@@ -153,42 +192,54 @@ impl<'o> Executor<'o> {
         if b.max_env_steps.is_some_and(|m| counts.env_steps >= m) {
             return Some(StopReason::MaxEnvSteps);
         }
-        if b.max_wall_time
-            .is_some_and(|m| elapsed.as_secs_f64() + self.elapsed_offset >= m.as_secs_f64())
-        {
+        if b.max_wall_time.is_some_and(|m| elapsed >= m.as_secs_f64()) {
             return Some(StopReason::MaxWallTime);
         }
         None
     }
 
     /// Run `optimizer` on `problem` until a budget or a stop criterion is met.
-    pub fn run(
+    pub fn optimize(
         mut self,
         optimizer: &mut dyn Optimizer,
         problem: &mut dyn Problem,
-    ) -> Result<RunResult, SearchError> {
+    ) -> Result<SearchResult, SearchError> {
         let start = Instant::now();
-        let mut iteration = self.start_iteration;
-        let mut history = Vec::new();
+        let (mut iteration, evaluations, offset) = match self.history.last() {
+            Some(r) => (r.iteration, r.evaluations, r.wall_time),
+            None => (0, 0, 0.0),
+        };
+        let mut guard = Guard::new(problem, evaluations);
+        if self.history.is_empty() {
+            optimizer.init(&mut guard)?;
+        }
+        let mut last_checkpoint = Instant::now();
         let stop_reason = loop {
-            let counts = problem.counts();
-            if let Some(reason) = self.exhausted(iteration, counts, start.elapsed()) {
+            let elapsed = offset + start.elapsed().as_secs_f64();
+            if let Some(reason) = self.exhausted(iteration, guard.counts(), elapsed) {
                 break reason;
             }
-            problem.set_evaluation_limit(
+            guard.limit_to(
                 self.budget
                     .max_evaluations
-                    .map(|m| m.saturating_sub(counts.evaluations)),
+                    .map(|m| m.saturating_sub(guard.counts().evaluations)),
             );
-            let report: IterReport = match optimizer.next_iter(problem) {
+            let report: IterReport = match optimizer.next_iter(&mut guard) {
                 Ok(r) => r,
                 // The next batch would pass the evaluation budget: stop cleanly.
                 Err(SearchError::BudgetExhausted) => break StopReason::MaxEvaluations,
                 Err(e) => return Err(e),
             };
-            problem.end_iteration();
+            if !report.best_cost.is_finite() && report.best_cost != f64::INFINITY {
+                return Err(SearchError::Other(format!(
+                    "{} reported a best cost of {}",
+                    optimizer.name(),
+                    report.best_cost
+                )));
+            }
+            guard.end_iteration();
             iteration += 1;
-            let counts = problem.counts();
+            let counts = guard.counts();
             let record = IterRecord {
                 iteration,
                 evaluations: counts.evaluations,
@@ -196,13 +247,23 @@ impl<'o> Executor<'o> {
                 env_steps: counts.env_steps,
                 best_cost: report.best_cost,
                 mean_cost: report.mean_cost,
-                wall_time: self.elapsed_offset + start.elapsed().as_secs_f64(),
+                wall_time: offset + start.elapsed().as_secs_f64(),
                 metrics: report.metrics,
             };
             for o in self.observers.iter_mut() {
-                o.observe(&record, optimizer, problem);
+                o.observe(&record, optimizer, guard.inner())?;
             }
-            history.push(record);
+            self.history.push(record);
+            if let Some((checkpointer, every)) = self.checkpointer.as_mut()
+                && last_checkpoint.elapsed() >= *every
+            {
+                checkpointer.save(Snapshot {
+                    history: &self.history,
+                    optimizer: optimizer.save_state()?,
+                    problem: guard.inner().save_state(),
+                })?;
+                last_checkpoint = Instant::now();
+            }
             if let Some(why) = report.converged {
                 break StopReason::Converged(why);
             }
@@ -218,14 +279,15 @@ impl<'o> Executor<'o> {
             .best()
             .map(|(p, c)| (p.to_vec(), c))
             .unwrap_or_else(|| (Vec::new(), f64::INFINITY));
-        Ok(RunResult {
+        Ok(SearchResult {
             best_params,
             best_cost,
             stop_reason,
             iterations: iteration,
-            counts: problem.counts(),
-            wall_time: self.elapsed_offset + start.elapsed().as_secs_f64(),
-            history,
+            counts: guard.counts(),
+            wall_time: offset + start.elapsed().as_secs_f64(),
+            objective_time: guard.objective_time().as_secs_f64(),
+            history: self.history,
         })
     }
 }

@@ -4,15 +4,20 @@
 //!   RACOS) and/or a [`TrajectorySource`] (for TRPO).
 //! - An [`Optimizer`] implements one iteration, [`Optimizer::next_iter`]; it never
 //!   writes its own loop.
-//! - The [`Executor`] owns the loop: budgets, termination, counting and observers.
+//! - The [`Executor`] owns the life cycle ([`Optimizer::init`] once, then
+//!   iterations), budgets, termination, observers and checkpoints; its
+//!   [`guard`] validates, counts and times every evaluation.
 //!
 //! Convention: objectives are **minimised** (argmin/ZOOpt style). RL problems
 //! report the cost `-mean return`.
 
 mod executor;
 pub mod functions;
+pub mod guard;
 
-pub use executor::{Budget, Executor, IterRecord, Observer, RunResult, StopReason};
+pub use executor::{
+    Budget, Checkpointer, Executor, IterRecord, Observer, SearchResult, Snapshot, StopReason,
+};
 
 use crate::policy::Policy;
 use crate::rollout::Batch;
@@ -46,12 +51,17 @@ pub enum SearchError {
     /// The optimizer cannot save or restore its state.
     #[error("optimizer state: {0}")]
     State(String),
+    /// An observer or the checkpointer failed (e.g. the log cannot be written).
+    #[error("{0}")]
+    Observer(String),
     /// Anything else an optimizer reports.
     #[error("{0}")]
     Other(String),
 }
 
-/// Evaluation counters, kept in one place (the problem) so comparisons are fair.
+/// Evaluation counters. Episodes and env steps are counted by the problem
+/// (which runs them), evaluations by the executor's guard: one place each, so
+/// comparisons are fair by construction.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
 pub struct Counts {
     /// Objective evaluations (candidates scored).
@@ -65,7 +75,8 @@ pub struct Counts {
 /// A black-box objective: a batch of candidates in, one cost each out (lower is better).
 ///
 /// Implementations evaluate the batch in parallel and must return the same
-/// costs for the same batch whatever the thread count.
+/// costs for the same batch whatever the thread count. They need not check
+/// budgets, lengths or finiteness: the executor's [`guard::Guard`] does.
 pub trait Objective {
     /// Dimension of a candidate.
     fn dim(&self) -> usize;
@@ -106,19 +117,21 @@ pub trait Problem {
     fn objective(&mut self) -> Option<&mut dyn Objective> {
         None
     }
+    /// The black-box capability, read-only (dimension, bounds, start point).
+    /// Must be `Some` exactly when [`Problem::objective`] is.
+    fn objective_ref(&self) -> Option<&dyn Objective> {
+        None
+    }
     /// The trajectory capability.
     fn trajectories(&mut self) -> Option<&mut dyn TrajectorySource> {
         None
     }
-    /// Counters so far (the problem counts every evaluation, episode and step).
+    /// Counters so far: episodes and env steps (evaluations are counted by
+    /// the executor; a problem may leave them 0).
     fn counts(&self) -> Counts;
     /// Called by the executor after every iteration (e.g. to fold the iteration's
     /// observation statistics into the normaliser, ARS-style).
     fn end_iteration(&mut self) {}
-    /// Largest batch the executor will let the problem evaluate from now on
-    /// (`None` = unlimited). Problems refuse larger batches with
-    /// [`SearchError::BudgetExhausted`], so the evaluation budget is never exceeded.
-    fn set_evaluation_limit(&mut self, remaining: Option<u64>);
     /// The problem's own state for a checkpoint (counters, normaliser, seeds
     /// used); `None` when it has nothing to save.
     fn save_state(&self) -> Option<serde_json::Value> {
@@ -143,10 +156,17 @@ pub struct IterReport {
 pub trait Optimizer: Send {
     /// The name used on the command line (`cmaes`, `racos`, `trpo`).
     fn name(&self) -> &'static str;
+    /// Set up from the problem (dimension, bounds, start point, networks),
+    /// evaluating nothing. The executor calls it once, before the first
+    /// iteration of a fresh search, and never on resume (where
+    /// [`Optimizer::load_state`] has restored the state instead).
+    fn init(&mut self, problem: &mut dyn Problem) -> Result<(), SearchError>;
     /// One iteration: draw/evaluate through the problem, update the internal state.
     fn next_iter(&mut self, problem: &mut dyn Problem) -> Result<IterReport, SearchError>;
-    /// The solution to use now and its cost: the best-so-far for derivative-free
-    /// methods, the current policy for TRPO. `None` before the first iteration.
+    /// The solution to deploy and its cost: the best candidate evaluated so far
+    /// for derivative-free methods; for TRPO, which evaluates no candidates,
+    /// the current policy and the cost of its last batch. `None` before the
+    /// first iteration.
     fn best(&self) -> Option<(&[f64], f64)>;
     /// The full internal state (for checkpoints), including the RNG.
     fn save_state(&self) -> Result<serde_json::Value, SearchError>;

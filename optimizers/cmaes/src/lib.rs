@@ -44,7 +44,7 @@
 //! let config = CmaEsConfig::new(7).with_mode(CmaMode::Separable);
 //! let mut opt = CmaEs::new(config).unwrap();
 //! let mut problem = FunctionProblem::new(TestFunction::Sphere, 10);
-//! let run = Executor::new(Budget::evaluations(2_000)).run(&mut opt, &mut problem).unwrap();
+//! let run = Executor::new(Budget::evaluations(2_000)).optimize(&mut opt, &mut problem).unwrap();
 //! assert!(run.best_cost < 1e-3);
 //! ```
 #![forbid(unsafe_code)]
@@ -570,19 +570,19 @@ impl CmaEs {
         &self.config
     }
 
-    /// Whether the covariance is diagonal (`None` before the first iteration).
+    /// Whether the covariance is diagonal (`None` before `init`).
     pub fn is_separable(&self) -> Option<bool> {
         self.dist
             .as_ref()
             .map(|d| matches!(d.cov, Cov::Diag { .. }))
     }
 
-    /// Current step size σ (`None` before the first iteration).
+    /// Current step size σ (`None` before `init`).
     pub fn sigma(&self) -> Option<f64> {
         self.dist.as_ref().map(|d| d.sigma)
     }
 
-    /// Current mean (`None` before the first iteration).
+    /// Current mean (`None` before `init`).
     pub fn mean(&self) -> Option<&[f64]> {
         self.dist.as_ref().map(|d| d.mean.as_slice())
     }
@@ -627,15 +627,26 @@ impl Optimizer for CmaEs {
         NAME
     }
 
+    fn init(&mut self, problem: &mut dyn Problem) -> Result<(), SearchError> {
+        let obj = problem.objective().ok_or(SearchError::MissingCapability {
+            optimizer: NAME,
+            needs: "a black-box objective",
+        })?;
+        self.dist = Some(self.init_dist(obj)?);
+        Ok(())
+    }
+
     fn next_iter(&mut self, problem: &mut dyn Problem) -> Result<IterReport, SearchError> {
         let obj = problem.objective().ok_or(SearchError::MissingCapability {
             optimizer: NAME,
             needs: "a black-box objective",
         })?;
-        let mut dist = match &self.dist {
-            Some(d) => d.clone(),
-            None => self.init_dist(obj)?,
-        };
+        let mut dist = self.dist.clone().ok_or_else(|| {
+            SearchError::Other(
+                "cmaes is not initialised: Optimizer::init (called by the executor) comes first"
+                    .into(),
+            )
+        })?;
         if obj.dim() != dist.p.n {
             return Err(config_error(
                 "objective dimension changed between iterations",
@@ -644,17 +655,8 @@ impl Optimizer for CmaEs {
         // Draw with a copy of the RNG: a refused batch leaves the state unchanged.
         let mut rng = self.rng.clone();
         let (z, y, x) = dist.sample(&mut rng);
+        // The executor's guard checks one finite cost per candidate.
         let costs = obj.evaluate(&x)?;
-        if costs.len() != x.len() {
-            return Err(SearchError::Other(format!(
-                "objective returned {} costs for {} candidates",
-                costs.len(),
-                x.len()
-            )));
-        }
-        if let Some((i, &v)) = costs.iter().enumerate().find(|(_, v)| !v.is_finite()) {
-            return Err(SearchError::NonFinite(v, i));
-        }
         let mut order: Vec<usize> = (0..costs.len()).collect();
         order.sort_by(|&a, &b| costs[a].total_cmp(&costs[b]));
         let k0 = order[0];

@@ -67,7 +67,7 @@ fn auto_mode_switches_at_the_threshold() {
         let mut opt = CmaEs::new(CmaEsConfig::new(0)).expect("valid");
         let mut p = FunctionProblem::new(TestFunction::Sphere, dim);
         Executor::new(Budget::iterations(1))
-            .run(&mut opt, &mut p)
+            .optimize(&mut opt, &mut p)
             .expect("runs");
         assert_eq!(opt.is_separable(), Some(sep));
     }

@@ -16,7 +16,7 @@ fn full_mode_is_as_good_as_the_crate_on_the_sphere() {
         let mut opt = CmaEs::new(CmaEsConfig::new(seed).with_mode(CmaMode::Full)).expect("valid");
         let mut p = FunctionProblem::new(TestFunction::Sphere, dim);
         let ours = Executor::new(Budget::evaluations(budget))
-            .run(&mut opt, &mut p)
+            .optimize(&mut opt, &mut p)
             .expect("runs")
             .best_cost;
         let f = |x: &DVector<f64>| TestFunction::Sphere.value(x.as_slice());

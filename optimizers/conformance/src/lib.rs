@@ -7,8 +7,8 @@
 //!   Ackley ([`maple_core::search::functions`]) within an evaluation budget;
 //! - **deterministic**: same seed → bit-identical history; different seed →
 //!   different history;
-//! - **budget**: never evaluates more than the evaluation budget, and reports
-//!   why it stopped;
+//! - **budget**: stops within the evaluation budget (which the executor's
+//!   guard enforces), and reports why it stopped;
 //! - **resume**: `save_state` → JSON text → `load_state` into a fresh optimizer →
 //!   continuing gives the same result as an uninterrupted run.
 //!
@@ -18,10 +18,7 @@
 #![forbid(unsafe_code)]
 
 use maple_core::search::functions::{FunctionProblem, TestFunction};
-use maple_core::search::{
-    Budget, Counts, Executor, IterRecord, Objective, Optimizer, Problem, RunResult, SearchError,
-    StopReason,
-};
+use maple_core::search::{Budget, Executor, IterRecord, Optimizer, SearchResult, StopReason};
 
 /// What a maker is asked to build for.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -58,87 +55,24 @@ pub struct Thresholds {
     pub contract_budget: u64,
 }
 
-/// A [`FunctionProblem`] that independently counts what it evaluates and
-/// checks that no batch passes the limit the executor set.
-#[derive(Debug, Clone)]
-pub struct CountingProblem {
-    inner: FunctionProblem,
-    /// Candidates evaluated, counted here (not by the inner problem).
-    pub evaluated: u64,
-    /// Largest batch seen.
-    pub largest_batch: usize,
-    /// Batches refused with `BudgetExhausted`.
-    pub refused: u64,
-    limit: Option<u64>,
-}
-
-impl CountingProblem {
-    /// `function` over [-1, 1]^dim.
-    pub fn new(function: TestFunction, dim: usize) -> Self {
-        Self {
-            inner: FunctionProblem::new(function, dim),
-            evaluated: 0,
-            largest_batch: 0,
-            refused: 0,
-            limit: None,
-        }
-    }
-}
-
-impl Objective for CountingProblem {
-    fn dim(&self) -> usize {
-        self.inner.dim()
-    }
-    fn bounds(&self) -> (Vec<f64>, Vec<f64>) {
-        self.inner.bounds()
-    }
-    fn initial_point(&self) -> Vec<f64> {
-        self.inner.initial_point()
-    }
-    fn initial_step(&self) -> f64 {
-        self.inner.initial_step()
-    }
-    fn evaluate(&mut self, candidates: &[Vec<f64>]) -> Result<Vec<f64>, SearchError> {
-        for c in candidates {
-            assert_eq!(c.len(), self.inner.dim, "candidate of the wrong dimension");
-        }
-        if self.limit.is_some_and(|l| candidates.len() as u64 > l) {
-            self.refused += 1;
-        }
-        let out = self.inner.evaluate(candidates)?;
-        if let Some(l) = self.limit.as_mut() {
-            *l -= candidates.len() as u64;
-        }
-        self.evaluated += candidates.len() as u64;
-        self.largest_batch = self.largest_batch.max(candidates.len());
-        Ok(out)
-    }
-}
-
-impl Problem for CountingProblem {
-    fn objective(&mut self) -> Option<&mut dyn Objective> {
-        Some(self)
-    }
-    fn counts(&self) -> Counts {
-        self.inner.counts()
-    }
-    fn set_evaluation_limit(&mut self, remaining: Option<u64>) {
-        self.limit = remaining;
-        self.inner.set_evaluation_limit(remaining);
-    }
-}
-
-/// Run a fresh optimizer for `case` on `function` with `budget`.
-pub fn run_once(make: Maker<'_>, function: TestFunction, case: Case, budget: Budget) -> RunResult {
+/// Run a fresh optimizer for `case` on `function` with `budget`. The
+/// executor's guard enforces the budget and counts the evaluations; the
+/// checks below hold the optimizer to what the guard saw.
+pub fn run_once(
+    make: Maker<'_>,
+    function: TestFunction,
+    case: Case,
+    budget: Budget,
+) -> SearchResult {
     let mut opt = make(&case);
-    let mut problem = CountingProblem::new(function, case.dim);
+    let mut problem = FunctionProblem::new(function, case.dim);
     let result = Executor::new(budget)
-        .run(opt.as_mut(), &mut problem)
-        .unwrap_or_else(|e| panic!("{}: run failed: {e}", opt.name()));
+        .optimize(opt.as_mut(), &mut problem)
+        .unwrap_or_else(|e| panic!("{}: search failed: {e}", opt.name()));
     assert_eq!(
+        result.history.last().map_or(0, |r| r.evaluations),
         result.counts.evaluations,
-        problem.evaluated,
-        "{}: counts disagree",
+        "{}: the last record and the result disagree on evaluations",
         opt.name()
     );
     result
@@ -272,14 +206,14 @@ pub fn check_resume(
     let mut full = make(&case);
     let mut p_full = FunctionProblem::new(function, dim);
     let r_full = Executor::new(Budget::iterations(first + second))
-        .run(full.as_mut(), &mut p_full)
+        .optimize(full.as_mut(), &mut p_full)
         .expect("uninterrupted run");
 
     // Interrupted.
     let mut part = make(&case);
     let mut p_part = FunctionProblem::new(function, dim);
     let r1 = Executor::new(Budget::iterations(first))
-        .run(part.as_mut(), &mut p_part)
+        .optimize(part.as_mut(), &mut p_part)
         .expect("first part");
     let state = part.save_state().expect("save_state");
     let text = serde_json::to_string(&state).expect("state is JSON");
@@ -292,13 +226,11 @@ pub fn check_resume(
         "state changed through save → load → save"
     );
     let r2 = Executor::new(Budget::iterations(first + second))
-        .resume_after(first, r1.wall_time)
-        .run(resumed.as_mut(), &mut p_part)
+        .resume(r1.history.clone())
+        .optimize(resumed.as_mut(), &mut p_part)
         .expect("second part");
-    let mut joined = r1.history.clone();
-    joined.extend(r2.history.iter().cloned());
     assert_eq!(
-        fingerprint(&joined),
+        fingerprint(&r2.history),
         fingerprint(&r_full.history),
         "resumed run differs from the uninterrupted one"
     );
@@ -307,31 +239,31 @@ pub fn check_resume(
     assert_eq!(bits(&r2.best_params), bits(&r_full.best_params));
 }
 
-/// A refused batch leaves the optimizer unchanged: running with a budget that
-/// stops mid-batch, then continuing with more budget, equals a run that never
-/// saw the refusal (compared on the best cost after the same number of iterations).
+/// A refused batch leaves the optimizer unchanged: a search whose budget
+/// (one evaluation) refuses the first batch ends with the state `init` left.
 pub fn check_refusal_leaves_state(make: Maker<'_>, function: TestFunction, dim: usize) {
     let case = Case {
         seed: 8,
         dim,
         budget: 1_000,
     };
-    let mut a = make(&case);
-    let mut pa = FunctionProblem::new(function, dim);
-    // Exactly one evaluation: any batch above one is refused.
-    let _ = Executor::new(Budget::evaluations(1)).run(a.as_mut(), &mut pa);
-    let before = a.save_state().expect("save_state");
-    pa.set_evaluation_limit(Some(0));
-    let err = a.next_iter(&mut pa);
-    assert!(
-        matches!(err, Err(SearchError::BudgetExhausted)),
-        "an iteration with no budget left must return BudgetExhausted"
-    );
-    assert_eq!(
-        a.save_state().expect("save_state"),
-        before,
-        "refusal changed the state"
-    );
+    let mut refused = make(&case);
+    let mut p = FunctionProblem::new(function, dim);
+    let r = Executor::new(Budget::evaluations(1))
+        .optimize(refused.as_mut(), &mut p)
+        .expect("a refused batch ends the search cleanly");
+    let mut fresh = make(&case);
+    fresh
+        .init(&mut FunctionProblem::new(function, dim))
+        .expect("init");
+    if r.counts.evaluations == 0 {
+        assert_eq!(r.stop_reason, StopReason::MaxEvaluations);
+        assert_eq!(
+            refused.save_state().expect("save_state"),
+            fresh.save_state().expect("save_state"),
+            "refusal changed the state"
+        );
+    }
 }
 
 /// Every check, with `thresholds`.

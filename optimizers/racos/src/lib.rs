@@ -54,7 +54,7 @@
 //! use maple_core::search::{Budget, Executor, functions::{FunctionProblem, TestFunction}};
 //! let mut opt = Racos::new(RacosConfig::new(7).with_budget_hint(2_000)).unwrap();
 //! let mut problem = FunctionProblem::new(TestFunction::Sphere, 10);
-//! let run = Executor::new(Budget::evaluations(2_000)).run(&mut opt, &mut problem).unwrap();
+//! let run = Executor::new(Budget::evaluations(2_000)).optimize(&mut opt, &mut problem).unwrap();
 //! assert!(run.best_cost < 0.05);
 //! ```
 #![forbid(unsafe_code)]
@@ -524,26 +524,8 @@ impl Racos {
         Some(out)
     }
 
-    fn evaluate(obj: &mut dyn Objective, xs: &[Vec<f64>]) -> Result<Vec<f64>, SearchError> {
-        let costs = obj.evaluate(xs)?;
-        if costs.len() != xs.len() {
-            return Err(SearchError::Other(format!(
-                "objective returned {} costs for {} candidates",
-                costs.len(),
-                xs.len()
-            )));
-        }
-        if let Some((i, &v)) = costs.iter().enumerate().find(|(_, v)| !v.is_finite()) {
-            return Err(SearchError::NonFinite(v, i));
-        }
-        Ok(costs)
-    }
-
-    fn initialise(
-        &self,
-        rng: &mut Rng,
-        obj: &mut dyn Objective,
-    ) -> Result<(Data, f64), SearchError> {
+    /// The search box of `obj`, checked: non-empty, finite, `lo <= hi`.
+    fn search_space(obj: &dyn Objective) -> Result<(Vec<f64>, Vec<f64>), SearchError> {
         let n = obj.dim();
         let (lo, hi) = obj.bounds();
         if n == 0 || lo.len() != n || hi.len() != n {
@@ -558,6 +540,17 @@ impl Racos {
         {
             return Err(config_error("bounds must be finite with lo <= hi"));
         }
+        Ok((lo, hi))
+    }
+
+    /// The first iteration, as ZOOpt's: draw and evaluate the initial training set.
+    fn initialise(
+        &self,
+        rng: &mut Rng,
+        obj: &mut dyn Objective,
+    ) -> Result<(Data, f64), SearchError> {
+        let n = obj.dim();
+        let (lo, hi) = Self::search_space(obj)?;
         let mut xs: Vec<Vec<f64>> = Vec::with_capacity(self.train_size);
         if self.config.include_initial_point {
             let x0 = obj.initial_point();
@@ -580,7 +573,7 @@ impl Racos {
             }
             xs.push(x);
         }
-        let costs = Self::evaluate(obj, &xs)?;
+        let costs = obj.evaluate(&xs)?;
         let mean = costs.iter().sum::<f64>() / costs.len() as f64;
         let mut sols: Vec<Sol> = xs
             .into_iter()
@@ -604,6 +597,17 @@ impl Racos {
 impl Optimizer for Racos {
     fn name(&self) -> &'static str {
         NAME
+    }
+
+    /// Checks the search space. Nothing is evaluated: the initial training set
+    /// is drawn and scored by the first iteration, as in ZOOpt, so that it
+    /// counts against the iteration and evaluation budgets like any sample.
+    fn init(&mut self, problem: &mut dyn Problem) -> Result<(), SearchError> {
+        let obj = problem.objective().ok_or(SearchError::MissingCapability {
+            optimizer: NAME,
+            needs: "a black-box objective",
+        })?;
+        Self::search_space(obj).map(|_| ())
     }
 
     fn next_iter(&mut self, problem: &mut dyn Problem) -> Result<IterReport, SearchError> {
@@ -655,7 +659,7 @@ impl Optimizer for Racos {
                 )),
             });
         };
-        let costs = Self::evaluate(obj, &xs)?;
+        let costs = obj.evaluate(&xs)?;
         let mean_cost = costs.iter().sum::<f64>() / costs.len() as f64;
         // Evaluated: from here on the state is updated in place (no copy of the sets).
         let (mode, replacement) = (self.config.mode, self.config.replacement);

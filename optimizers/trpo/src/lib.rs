@@ -430,9 +430,18 @@ impl Trpo {
     /// One TRPO iteration on `source`, in the order of the papers:
     /// collect → GAE → policy gradient → conjugate gradient → scaled step →
     /// line search under the KL bound → value fit.
+    /// Fails unless [`Trpo::initialize`] (or [`Optimizer::init`]) ran first or a
+    /// state was loaded.
     pub fn step(&mut self, source: &mut dyn TrajectorySource) -> Result<IterReport, SearchError> {
-        let policy = source.policy().clone();
-        self.ensure_initialized(&policy)?;
+        if self.state.is_none() {
+            return Err(SearchError::Other(
+                "trpo is not initialised: Optimizer::init (called by the executor) comes first"
+                    .into(),
+            ));
+        }
+        // With a state present this only checks that it fits the problem's policy
+        // (a restored checkpoint for another network is refused here).
+        self.ensure_initialized(source.policy())?;
         let st = self
             .state
             .as_ref()
@@ -440,6 +449,13 @@ impl Trpo {
         // 1. Collect: whole Gaussian episodes `μ_θ(s) + σ ⊙ ε` over every task.
         let batch = source.sample(&st.params, &st.log_std, self.config.steps_per_iteration)?;
         self.update(&batch)
+    }
+
+    /// Set up for `policy`: the policy-mean parameters (orthogonal init or the
+    /// warm start), log σ and the value network. What [`Optimizer::init`] does
+    /// with the problem's policy; public for callers driving [`Trpo::step`] themselves.
+    pub fn initialize(&mut self, policy: &Policy) -> Result<(), SearchError> {
+        self.ensure_initialized(policy)
     }
 
     /// Steps 2–7 of [`Trpo::step`] on a batch sampled with the current policy.
@@ -901,6 +917,17 @@ fn mean(a: &[f64]) -> f64 {
 impl Optimizer for Trpo {
     fn name(&self) -> &'static str {
         "trpo"
+    }
+
+    fn init(&mut self, problem: &mut dyn Problem) -> Result<(), SearchError> {
+        let source = problem
+            .trajectories()
+            .ok_or(SearchError::MissingCapability {
+                optimizer: "trpo",
+                needs: "a trajectory source",
+            })?;
+        let policy = source.policy().clone();
+        self.ensure_initialized(&policy)
     }
 
     fn next_iter(&mut self, problem: &mut dyn Problem) -> Result<IterReport, SearchError> {

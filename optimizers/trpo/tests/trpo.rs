@@ -6,7 +6,7 @@ use maple_core::policy::{Policy, PolicyArch};
 use maple_core::problem::{PolicyProblem, PolicyProblemConfig};
 use maple_core::rollout::{Batch, Episode, Task, TaskSet};
 use maple_core::search::{
-    Budget, Executor, Optimizer, Problem, RunResult, SearchError, TrajectorySource,
+    Budget, Executor, Optimizer, Problem, SearchError, SearchResult, TrajectorySource,
 };
 use maple_core::seed;
 use maple_trpo::{Trpo, TrpoConfig};
@@ -116,16 +116,16 @@ fn mlp16() -> PolicyArch {
     }
 }
 
-fn run(iterations: u64, seed_: u64) -> (RunResult, Trpo) {
+fn run(iterations: u64, seed_: u64) -> (SearchResult, Trpo) {
     let mut p = problem(mlp16(), seed_);
     let mut trpo = Trpo::new(config(), seed_).unwrap();
     let r = Executor::new(Budget::iterations(iterations))
-        .run(&mut trpo, &mut p)
+        .optimize(&mut trpo, &mut p)
         .unwrap();
     (r, trpo)
 }
 
-fn metric(r: &RunResult, i: usize, name: &str) -> f64 {
+fn metric(r: &SearchResult, i: usize, name: &str) -> f64 {
     r.history[i]
         .metrics
         .iter()
@@ -135,7 +135,7 @@ fn metric(r: &RunResult, i: usize, name: &str) -> f64 {
 }
 
 /// Everything in a run but the wall times.
-fn fingerprint(r: &RunResult) -> Vec<u64> {
+fn fingerprint(r: &SearchResult) -> Vec<u64> {
     let mut v: Vec<u64> = r.best_params.iter().map(|x| x.to_bits()).collect();
     v.push(r.best_cost.to_bits());
     for h in &r.history {
@@ -151,7 +151,7 @@ fn learns_to_reach_the_goal() {
         let mut p = problem(arch.clone(), 1);
         let mut trpo = Trpo::new(config(), 1).unwrap();
         let r = Executor::new(Budget::iterations(iters))
-            .run(&mut trpo, &mut p)
+            .optimize(&mut trpo, &mut p)
             .unwrap();
         let returns: Vec<f64> = (0..r.history.len())
             .map(|i| metric(&r, i, "charts/mean_return"))
@@ -200,8 +200,8 @@ fn resumed_run_continues_exactly() {
 
     let mut p = problem(mlp16(), 4);
     let mut trpo = Trpo::new(config(), 4).unwrap();
-    Executor::new(Budget::iterations(3))
-        .run(&mut trpo, &mut p)
+    let first = Executor::new(Budget::iterations(3))
+        .optimize(&mut trpo, &mut p)
         .unwrap();
     // A checkpoint: the optimizer state through JSON text, the problem state.
     let text = serde_json::to_string(&trpo.save_state().unwrap()).unwrap();
@@ -214,14 +214,14 @@ fn resumed_run_continues_exactly() {
     trpo.load_state(serde_json::from_str(&text).unwrap())
         .unwrap();
     let rest = Executor::new(Budget::iterations(6))
-        .resume_after(3, 0.0)
-        .run(&mut trpo, &mut p)
+        .resume(first.history)
+        .optimize(&mut trpo, &mut p)
         .unwrap();
 
-    assert_eq!(rest.history.len(), 3);
+    assert_eq!(rest.history.len(), 6);
     assert_eq!(rest.best_params, full.best_params);
     assert_eq!(rest.best_cost.to_bits(), full.best_cost.to_bits());
-    assert_eq!(rest.history[2].metrics, full.history[5].metrics);
+    assert_eq!(rest.history[5].metrics, full.history[5].metrics);
     assert_eq!(trpo.log_std(), full_trpo.log_std());
     assert_eq!(trpo.save_state().unwrap(), full_trpo.save_state().unwrap());
 }
@@ -236,6 +236,7 @@ fn warm_start_uses_the_given_parameters() {
         ..config()
     };
     let mut trpo = Trpo::new(cfg, 5).unwrap();
+    trpo.init(&mut p).unwrap();
     trpo.next_iter(&mut p).unwrap();
     let moved = trpo
         .best()
@@ -252,10 +253,7 @@ fn warm_start_uses_the_given_parameters() {
         ..config()
     };
     let mut trpo = Trpo::new(cfg, 5).unwrap();
-    assert!(matches!(
-        trpo.next_iter(&mut p),
-        Err(SearchError::Config { .. })
-    ));
+    assert!(matches!(trpo.init(&mut p), Err(SearchError::Config { .. })));
 }
 
 #[test]
@@ -265,21 +263,21 @@ fn refuses_problems_without_trajectories_and_recurrent_policies() {
         fn counts(&self) -> maple_core::search::Counts {
             Default::default()
         }
-        fn set_evaluation_limit(&mut self, _: Option<u64>) {}
     }
     let mut trpo = Trpo::new(config(), 0).unwrap();
     assert!(matches!(
-        trpo.next_iter(&mut BlackBoxOnly),
+        trpo.init(&mut BlackBoxOnly),
         Err(SearchError::MissingCapability {
             optimizer: "trpo",
             ..
         })
     ));
     let mut p = problem(PolicyArch::Lstm { hidden: 4 }, 0);
-    assert!(matches!(
-        trpo.next_iter(&mut p),
-        Err(SearchError::Config { .. })
-    ));
+    assert!(matches!(trpo.init(&mut p), Err(SearchError::Config { .. })));
+    assert!(
+        trpo.next_iter(&mut p).is_err(),
+        "an iteration before init is refused"
+    );
     assert!(trpo.best().is_none());
 }
 
@@ -353,6 +351,7 @@ fn bench_iteration_2048_steps_17_64_64_6() {
         },
     };
     let mut trpo = Trpo::new(TrpoConfig::default(), 9).unwrap();
+    trpo.initialize(&policy).unwrap();
     trpo.step(&mut source).unwrap(); // warm-up
     let n = 10;
     let (t, cpu) = (std::time::Instant::now(), thread_cpu_seconds());
@@ -388,7 +387,7 @@ fn bench_iteration_2048_steps_17_64_64_6() {
     let mut trpo = Trpo::new(TrpoConfig::default(), 9).unwrap();
     let t = std::time::Instant::now();
     let r = Executor::new(Budget::iterations(5))
-        .run(&mut trpo, &mut p)
+        .optimize(&mut trpo, &mut p)
         .unwrap();
     let per = t.elapsed().as_secs_f64() / 5.0;
     eprintln!(

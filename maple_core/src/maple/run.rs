@@ -1,0 +1,343 @@
+//! The run machinery: labelled policy searches, the run folder's log and
+//! checkpoint, and resume.
+//!
+//! Words: a **run** is one whole training (one run folder); a **search** is
+//! one labelled policy search inside it (`prototype-3`, `group-1`,
+//! `single-0`, `lstm`), driven by the [`Executor`]. Searches happen in a fixed
+//! order, their seeds derive from the run seed by label, and the checkpoint
+//! records the finished searches, the reward matrix, and the state of the
+//! current search at an iteration boundary, so [`Run::resume`] continues a
+//! killed run to the same result as an uninterrupted one.
+
+use super::{MapleError, Reporter};
+use crate::artifact::{TrainedPolicy, write_atomic};
+use crate::policy::Policy;
+use crate::problem::{PolicyProblem, PolicyProblemConfig, ProblemState};
+use crate::rollout::TaskSet;
+use crate::search::{
+    Budget, Checkpointer, Counts, Executor, IterRecord, Observer, Optimizer, Problem, SearchError,
+    Snapshot,
+};
+use crate::seed;
+use serde::{Deserialize, Serialize};
+use std::collections::BTreeMap;
+use std::io::Write;
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+use std::time::Duration;
+
+use super::reward_matrix::RewardMatrix;
+
+/// Makes the optimizer of a search from its seed (the CLI maps names to backends).
+pub type MakeOptimizer<'a> = dyn Fn(u64) -> Result<Box<dyn Optimizer>, SearchError> + Sync + 'a;
+
+/// A finished search.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct CompletedSearch {
+    pub policy: TrainedPolicy,
+    pub history: Vec<IterRecord>,
+    pub counts: Counts,
+    pub stop_reason: String,
+    pub wall_time: f64,
+}
+
+/// The search a checkpoint interrupted.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+struct InProgress {
+    label: String,
+    iterations: u64,
+    elapsed: f64,
+    optimizer: serde_json::Value,
+    problem: ProblemState,
+    history: Vec<IterRecord>,
+}
+
+/// Everything needed to resume: finished searches, the reward matrix, the current search.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+struct Checkpoint {
+    version: u32,
+    // The field names are those of checkpoint files already on disk.
+    #[serde(rename = "completed")]
+    searches: BTreeMap<String, CompletedSearch>,
+    reward_matrix: Option<RewardMatrix>,
+    current: Option<InProgress>,
+    /// Length of `log.jsonl` at the time of the checkpoint (later lines are replayed).
+    log_bytes: u64,
+}
+
+const CHECKPOINT_VERSION: u32 = 1;
+
+/// One search to run: what it optimises, on which tasks, for how long.
+pub struct SearchSpec<'s> {
+    pub label: &'s str,
+    pub tasks: Arc<TaskSet>,
+    pub policy: Policy,
+    pub budget: Budget,
+}
+
+/// A run folder's searches, log and checkpoint.
+pub struct Run<'a> {
+    dir: PathBuf,
+    seed: u64,
+    problem: PolicyProblemConfig,
+    checkpoint_every: Duration,
+    make_optimizer: &'a MakeOptimizer<'a>,
+    checkpoint: Checkpoint,
+}
+
+impl<'a> Run<'a> {
+    /// A run writing `log.jsonl` and `checkpoint.json` into `dir`.
+    pub fn new(
+        dir: &Path,
+        seed: u64,
+        problem: PolicyProblemConfig,
+        checkpoint_secs: f64,
+        make_optimizer: &'a MakeOptimizer<'a>,
+    ) -> Self {
+        Self {
+            dir: dir.to_path_buf(),
+            seed,
+            problem,
+            checkpoint_every: Duration::from_secs_f64(checkpoint_secs.max(0.0)),
+            make_optimizer,
+            checkpoint: Checkpoint {
+                version: CHECKPOINT_VERSION,
+                ..Checkpoint::default()
+            },
+        }
+    }
+
+    /// Every finished search so far, by label.
+    pub fn searches(&self) -> &BTreeMap<String, CompletedSearch> {
+        &self.checkpoint.searches
+    }
+
+    fn checkpoint_path(&self) -> PathBuf {
+        self.dir.join("checkpoint.json")
+    }
+
+    fn log_path(&self) -> PathBuf {
+        self.dir.join("log.jsonl")
+    }
+
+    /// Continue from the run folder's checkpoint (if there is one): finished
+    /// searches are kept, the interrupted one continues from its last iteration
+    /// boundary, and log lines written after that boundary are dropped (they
+    /// will be written again, identically).
+    pub fn resume(&mut self) -> Result<bool, MapleError> {
+        let path = self.checkpoint_path();
+        let err = |detail: String| MapleError::Checkpoint {
+            path: path.display().to_string(),
+            detail,
+        };
+        let bytes = match std::fs::read(&path) {
+            Ok(b) => b,
+            Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(false),
+            Err(e) => return Err(err(e.to_string())),
+        };
+        let ckpt: Checkpoint = serde_json::from_slice(&bytes)
+            .map_err(|e| err(format!("does not parse ({e}); the file is damaged")))?;
+        if ckpt.version != CHECKPOINT_VERSION {
+            return Err(err(format!(
+                "version {}, this maple writes {CHECKPOINT_VERSION}",
+                ckpt.version
+            )));
+        }
+        let log = self.log_path();
+        if let Ok(f) = std::fs::OpenOptions::new().write(true).open(&log) {
+            f.set_len(ckpt.log_bytes).map_err(|source| MapleError::Io {
+                path: log.display().to_string(),
+                source,
+            })?;
+        }
+        self.checkpoint = ckpt;
+        Ok(true)
+    }
+
+    /// The reward matrix, evaluated once per run (checkpointed).
+    pub fn reward_matrix(
+        &mut self,
+        evaluate: impl FnOnce() -> Result<RewardMatrix, MapleError>,
+    ) -> Result<RewardMatrix, MapleError> {
+        if let Some(r) = &self.checkpoint.reward_matrix {
+            return Ok(r.clone());
+        }
+        let r = evaluate()?;
+        self.checkpoint.reward_matrix = Some(r.clone());
+        self.save_checkpoint()?;
+        Ok(r)
+    }
+
+    fn save_checkpoint(&mut self) -> Result<(), MapleError> {
+        self.checkpoint.log_bytes = std::fs::metadata(self.log_path())
+            .map(|m| m.len())
+            .unwrap_or(0);
+        save_checkpoint_file(&self.checkpoint_path(), &self.checkpoint)
+    }
+
+    /// One policy search (or its checkpointed result).
+    pub fn search(
+        &mut self,
+        spec: SearchSpec<'_>,
+        reporter: &mut dyn Reporter,
+    ) -> Result<CompletedSearch, MapleError> {
+        let label = spec.label;
+        if let Some(done) = self.checkpoint.searches.get(label) {
+            return Ok(done.clone());
+        }
+        let search_err = |source| MapleError::Search {
+            search: label.to_string(),
+            source,
+        };
+        let search_seed = seed::derive(self.seed, label, 0);
+        let initial = spec
+            .policy
+            .init_params(&mut seed::rng(search_seed, "init", 0));
+        let mut problem = PolicyProblem::new(
+            spec.tasks,
+            spec.policy.clone(),
+            initial,
+            self.problem.clone(),
+            seed::derive(search_seed, "problem", 0),
+        );
+        let mut optimizer =
+            (self.make_optimizer)(seed::derive(search_seed, "optimizer", 0)).map_err(search_err)?;
+        // Searches happen in a fixed order, so the interrupted one is the first unfinished one.
+        let resumed = self.checkpoint.current.take_if(|cur| cur.label == label);
+        let history = match resumed {
+            Some(cur) => {
+                optimizer.load_state(cur.optimizer).map_err(search_err)?;
+                problem.restore(cur.problem);
+                cur.history
+            }
+            None => Vec::new(),
+        };
+        reporter.begin_run(
+            label,
+            spec.budget.max_iterations.unwrap_or(0),
+            history.last().map_or(0, |r| r.iteration),
+        );
+        let mut log = SearchLog {
+            label,
+            path: self.log_path(),
+            reporter,
+        };
+        let mut saver = CheckpointSaver {
+            label,
+            path: self.checkpoint_path(),
+            log: self.log_path(),
+            checkpoint: &mut self.checkpoint,
+        };
+        let result = Executor::new(spec.budget)
+            .observe(&mut log)
+            .checkpoint(&mut saver, self.checkpoint_every)
+            .resume(history)
+            .optimize(optimizer.as_mut(), &mut problem)
+            .map_err(search_err)?;
+        log.reporter.end_run(label);
+        let completed = CompletedSearch {
+            policy: TrainedPolicy {
+                policy: spec.policy,
+                params: result.best_params,
+                normalizer: problem.normalizer().clone(),
+            },
+            history: result.history,
+            counts: result.counts,
+            stop_reason: result.stop_reason.to_string(),
+            wall_time: result.wall_time,
+        };
+        self.checkpoint.current = None;
+        self.checkpoint
+            .searches
+            .insert(label.to_string(), completed.clone());
+        self.save_checkpoint()?;
+        Ok(completed)
+    }
+}
+
+fn save_checkpoint_file(path: &Path, ckpt: &Checkpoint) -> Result<(), MapleError> {
+    let bytes = serde_json::to_vec(ckpt).map_err(|e| MapleError::Checkpoint {
+        path: path.display().to_string(),
+        detail: e.to_string(),
+    })?;
+    write_atomic(path, &bytes).map_err(|source| MapleError::Io {
+        path: path.display().to_string(),
+        source,
+    })
+}
+
+/// Appends one line per iteration to `log.jsonl` and reports progress.
+struct SearchLog<'l, 'r> {
+    label: &'l str,
+    path: PathBuf,
+    reporter: &'r mut dyn Reporter,
+}
+
+#[derive(Serialize)]
+struct LogLine<'a> {
+    run: &'a str,
+    #[serde(flatten)]
+    record: &'a IterRecord,
+}
+
+impl Observer for SearchLog<'_, '_> {
+    fn observe(
+        &mut self,
+        record: &IterRecord,
+        _: &dyn Optimizer,
+        _: &dyn Problem,
+    ) -> Result<(), SearchError> {
+        self.reporter.iteration(self.label, record);
+        let io = |e: std::io::Error| {
+            SearchError::Observer(format!("cannot write {}: {e}", self.path.display()))
+        };
+        let mut line = serde_json::to_vec(&LogLine {
+            run: self.label,
+            record,
+        })
+        .map_err(|e| SearchError::Observer(format!("log line: {e}")))?;
+        line.push(b'\n');
+        std::fs::OpenOptions::new()
+            .create(true)
+            .append(true)
+            .open(&self.path)
+            .and_then(|mut f| f.write_all(&line))
+            .map_err(io)
+    }
+}
+
+/// Writes the run's checkpoint with the current search's state.
+struct CheckpointSaver<'l, 'c> {
+    label: &'l str,
+    path: PathBuf,
+    log: PathBuf,
+    checkpoint: &'c mut Checkpoint,
+}
+
+impl Checkpointer for CheckpointSaver<'_, '_> {
+    fn save(&mut self, snapshot: Snapshot<'_>) -> Result<(), SearchError> {
+        let fail = |detail: String| {
+            SearchError::Observer(format!("checkpoint {}: {detail}", self.path.display()))
+        };
+        let last = snapshot
+            .history
+            .last()
+            .ok_or_else(|| fail("no iteration to checkpoint".into()))?;
+        let problem = snapshot
+            .problem
+            .and_then(|v| serde_json::from_value(v).ok())
+            .ok_or_else(|| fail("the problem state cannot be saved".into()))?;
+        self.checkpoint.current = Some(InProgress {
+            label: self.label.to_string(),
+            iterations: last.iteration,
+            elapsed: last.wall_time,
+            optimizer: snapshot.optimizer,
+            problem,
+            history: snapshot.history.to_vec(),
+        });
+        self.checkpoint.log_bytes = std::fs::metadata(&self.log)
+            .map(|m| m.len())
+            .map_err(|e| fail(format!("cannot read {}: {e}", self.log.display())))?;
+        save_checkpoint_file(&self.path, self.checkpoint).map_err(|e| fail(e.to_string()))
+    }
+}

@@ -1,0 +1,48 @@
+//! MAPLE step 1: shallow trails.
+//!
+//! For every training task i, the policy-search method runs for only N
+//! iterations (the depth) from a fresh policy on task i alone, giving the
+//! prototype π̃_i. Prototypes see the state only (no task feature).
+
+use super::run::{Run, SearchSpec};
+use super::tasks::task_set;
+use super::{MapleError, Reporter};
+use crate::artifact::TrainedPolicy;
+use crate::env::EnvFactory;
+use crate::policy::{Policy, PolicyArch};
+use crate::search::Budget;
+use std::sync::Arc;
+
+/// A prototype π̃_i: the policy of a shallow trail on training task i.
+pub type Prototype = TrainedPolicy;
+
+/// Search label of prototype `i`.
+pub fn label(i: usize) -> String {
+    format!("prototype-{i}")
+}
+
+/// The prototypes of every training task, in task order.
+pub fn shallow_trails(
+    run: &mut Run<'_>,
+    factory: &Arc<dyn EnvFactory>,
+    train: &[Vec<f64>],
+    arch: &PolicyArch,
+    depth: u64,
+    reporter: &mut dyn Reporter,
+) -> Result<Vec<Prototype>, MapleError> {
+    let spec = factory.spec();
+    (0..train.len())
+        .map(|i| {
+            let done = run.search(
+                SearchSpec {
+                    label: &label(i),
+                    tasks: task_set(factory, &train[i..=i], vec![Vec::new()]),
+                    policy: Policy::new(arch.clone(), spec.obs_dim, 0, spec.act_dim),
+                    budget: Budget::iterations(depth),
+                },
+                reporter,
+            )?;
+            Ok(done.policy)
+        })
+        .collect()
+}
