@@ -40,6 +40,18 @@ impl Default for PolicyProblemConfig {
     }
 }
 
+/// A candidate as it was scored: what a saved policy must carry so that it
+/// is deployed exactly as it was judged (STYLE.md, lesson 2).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Scored {
+    pub params: Vec<f64>,
+    pub cost: f64,
+    /// The normaliser frozen during the evaluation that scored it.
+    pub normalizer: ObsNormalizer,
+    /// Index of that `evaluate` call (its episode seeds derive from it).
+    pub call: u64,
+}
+
 /// The part of a problem that a checkpoint must carry to resume exactly.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct ProblemState {
@@ -47,6 +59,9 @@ pub struct ProblemState {
     pub normalizer: ObsNormalizer,
     pub pending: RunningStats,
     pub calls: u64,
+    /// The lowest-cost candidate evaluated so far (first of equals).
+    #[serde(default)]
+    pub best: Option<Scored>,
 }
 
 /// Policy search on a set of tasks.
@@ -75,6 +90,7 @@ impl PolicyProblem {
                 normalizer,
                 pending: RunningStats::new(policy.obs_dim),
                 calls: 0,
+                best: None,
             },
             tasks,
             policy,
@@ -99,6 +115,69 @@ impl PolicyProblem {
     /// The current (frozen) normaliser.
     pub fn normalizer(&self) -> &ObsNormalizer {
         &self.state.normalizer
+    }
+
+    /// The lowest-cost candidate evaluated so far, with what it was scored under.
+    pub fn best_scored(&self) -> Option<&Scored> {
+        self.state.best.as_ref()
+    }
+
+    /// The normaliser to deploy `params` with: the one it was scored under
+    /// when it is the best candidate evaluated (what CMA-ES and RACOS return),
+    /// otherwise the current one (TRPO's policy, CMA-ES's mean).
+    pub fn deployed_normalizer(&self, params: &[f64]) -> &ObsNormalizer {
+        match &self.state.best {
+            Some(b) if same_bits(&b.params, params) => &b.normalizer,
+            _ => &self.state.normalizer,
+        }
+    }
+
+    /// The cost `params` gets under `normalizer` on the episode seeds of
+    /// `evaluate` call number `call`, without counting or learning anything:
+    /// what a saved solution is checked against.
+    pub fn rescore(
+        &self,
+        params: &[f64],
+        normalizer: &ObsNormalizer,
+        call: u64,
+    ) -> Result<f64, SearchError> {
+        let call_seed = seed::derive(self.seed, "evaluate", call);
+        let outs = self.evaluate_under(
+            std::slice::from_ref(&params.to_vec()),
+            normalizer,
+            call_seed,
+            false,
+        )?;
+        Ok(-outs.iter().map(|o| o.ret).sum::<f64>() / outs.len().max(1) as f64)
+    }
+
+    /// Deterministic episodes of every candidate over every task (E per task),
+    /// with the episode seeds of `call_seed` shared by all candidates.
+    fn evaluate_under(
+        &self,
+        candidates: &[Vec<f64>],
+        normalizer: &ObsNormalizer,
+        call_seed: u64,
+        collect_stats: bool,
+    ) -> Result<Vec<EpisodeOutcome>, SearchError> {
+        let (m, e) = (self.tasks.len(), self.config.episodes_per_task);
+        let per_candidate = m * e;
+        let outs = self.run_many(
+            candidates.len() * per_candidate,
+            |k| {
+                let (c, r) = (k / per_candidate, k % per_candidate);
+                (
+                    r / e,
+                    candidates[c].as_slice(),
+                    seed::derive(call_seed, "episode", r as u64),
+                )
+            },
+            normalizer,
+            Actions::Deterministic,
+            false,
+            collect_stats,
+        )?;
+        Ok(outs.into_iter().map(|(o, _)| o).collect())
     }
 
     /// The tasks.
@@ -136,13 +215,13 @@ impl PolicyProblem {
         &self,
         n: usize,
         per: impl Fn(usize) -> (usize, &'p [f64], u64) + Sync,
+        normalizer: &ObsNormalizer,
         actions: Actions<'_>,
         record: bool,
         collect_stats: bool,
     ) -> Result<Vec<(EpisodeOutcome, Option<Episode>)>, SearchError> {
         let tasks = &self.tasks;
         let policy = &self.policy;
-        let normalizer = &self.state.normalizer;
         let outs = (0..n)
             .into_par_iter()
             .map(|k| {
@@ -189,29 +268,36 @@ impl Objective for PolicyProblem {
     }
     fn evaluate(&mut self, candidates: &[Vec<f64>]) -> Result<Vec<f64>, SearchError> {
         // Lengths, budget and finiteness are the executor's guard's to check.
+        let call = self.state.calls;
         let call_seed = self.next_call_seed("evaluate");
-        let (m, e) = (self.tasks.len(), self.config.episodes_per_task);
-        let per_candidate = m * e;
-        let outs = self.run_many(
-            candidates.len() * per_candidate,
-            |k| {
-                let (c, r) = (k / per_candidate, k % per_candidate);
-                (
-                    r / e,
-                    candidates[c].as_slice(),
-                    seed::derive(call_seed, "episode", r as u64),
-                )
-            },
-            Actions::Deterministic,
-            false,
+        let per_candidate = self.tasks.len() * self.config.episodes_per_task;
+        let outs = self.evaluate_under(
+            candidates,
+            &self.state.normalizer,
+            call_seed,
             self.config.normalize_obs,
         )?;
-        let outs: Vec<EpisodeOutcome> = outs.into_iter().map(|(o, _)| o).collect();
         self.account(&outs);
-        Ok(outs
+        let costs: Vec<f64> = outs
             .chunks(per_candidate)
             .map(|c| -c.iter().map(|o| o.ret).sum::<f64>() / per_candidate as f64)
-            .collect())
+            .collect();
+        // Keep the best candidate with the normaliser it was scored under.
+        let first_min = (0..costs.len()).fold(None, |b: Option<usize>, i| match b {
+            Some(j) if costs[j] <= costs[i] => Some(j),
+            _ => Some(i),
+        });
+        if let Some(i) = first_min
+            && self.state.best.as_ref().is_none_or(|b| costs[i] < b.cost)
+        {
+            self.state.best = Some(Scored {
+                params: candidates[i].clone(),
+                cost: costs[i],
+                normalizer: self.state.normalizer.clone(),
+                call,
+            });
+        }
+        Ok(costs)
     }
 }
 
@@ -248,6 +334,7 @@ impl TrajectorySource for PolicyProblem {
                         seed::derive(call_seed, "episode", round * m as u64 + j as u64),
                     )
                 },
+                &self.state.normalizer,
                 Actions::Gaussian { log_std },
                 true,
                 self.config.normalize_obs,
@@ -266,6 +353,7 @@ impl TrajectorySource for PolicyProblem {
         let outs = self.run_many(
             m,
             |j| (j, params, seed::derive(call_seed, "episode", j as u64)),
+            &self.state.normalizer,
             Actions::Deterministic,
             false,
             false,
@@ -296,7 +384,204 @@ impl Problem for PolicyProblem {
         );
         self.state.normalizer.update(&pending);
     }
+    /// E deterministic episodes per task with seeds `(seed, "score", iteration)`,
+    /// under the normaliser `params` would be deployed with.
+    fn score(&mut self, params: &[f64], iteration: u64) -> Result<Option<f64>, SearchError> {
+        let call_seed = seed::derive(self.seed, "score", iteration);
+        let normalizer = self.deployed_normalizer(params).clone();
+        let outs = self.evaluate_under(
+            std::slice::from_ref(&params.to_vec()),
+            &normalizer,
+            call_seed,
+            false,
+        )?;
+        for o in &outs {
+            self.state.counts.episodes += 1;
+            self.state.counts.env_steps += o.steps;
+        }
+        Ok(Some(
+            -outs.iter().map(|o| o.ret).sum::<f64>() / outs.len().max(1) as f64,
+        ))
+    }
     fn save_state(&self) -> Option<serde_json::Value> {
         serde_json::to_value(&self.state).ok()
+    }
+}
+
+fn same_bits(a: &[f64], b: &[f64]) -> bool {
+    a.len() == b.len() && a.iter().zip(b).all(|(x, y)| x.to_bits() == y.to_bits())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::env::{Env, EnvError, EnvFactory, EnvSpec, Step, TaskParamSpec};
+    use crate::policy::PolicyArch;
+    use crate::rollout::Task;
+    use crate::search::{Budget, Executor, IterReport, Optimizer, Problem};
+    use rand::Rng as _;
+
+    /// A point on a line far from the origin (so the normaliser matters):
+    /// observation = position, reward = −|x − goal|.
+    struct Line {
+        spec: EnvSpec,
+        goal: f64,
+        x: f64,
+    }
+    struct LineFactory(EnvSpec);
+    impl EnvFactory for LineFactory {
+        fn spec(&self) -> &EnvSpec {
+            &self.0
+        }
+        fn make(&self, task: &[f64]) -> Result<Box<dyn Env>, EnvError> {
+            Ok(Box::new(Line {
+                spec: self.0.clone(),
+                goal: task[0],
+                x: 0.0,
+            }))
+        }
+    }
+    impl Env for Line {
+        fn spec(&self) -> &EnvSpec {
+            &self.spec
+        }
+        fn reset(&mut self, seed: u64, obs: &mut [f64]) -> Result<(), EnvError> {
+            self.x = 40.0 + seed::rng(seed, "x0", 0).random_range(-5.0..5.0);
+            obs[0] = self.x;
+            Ok(())
+        }
+        fn step(&mut self, a: &[f64], obs: &mut [f64], _: &mut [f64]) -> Result<Step, EnvError> {
+            self.x += a[0].clamp(-1.0, 1.0);
+            obs[0] = self.x;
+            Ok(Step {
+                reward: -(self.x - self.goal).abs(),
+                terminated: false,
+                truncated: false,
+            })
+        }
+    }
+
+    fn line_problem() -> PolicyProblem {
+        let spec = EnvSpec {
+            id: "Line-v0".into(),
+            description: String::new(),
+            obs_dim: 1,
+            act_dim: 1,
+            act_low: vec![-1.0],
+            act_high: vec![1.0],
+            task_params: vec![TaskParamSpec {
+                name: "goal".into(),
+                low: 30.0,
+                high: 50.0,
+                default_value: 40.0,
+            }],
+            reward_terms: vec![],
+            max_episode_steps: 15,
+        };
+        let tasks = vec![Task {
+            params: vec![35.0],
+            feature: Vec::new(),
+        }];
+        let set = Arc::new(TaskSet::new(Arc::new(LineFactory(spec)), tasks));
+        let policy = Policy::new(PolicyArch::Linear, 1, 0, 1);
+        let initial = vec![0.0; policy.n_params()];
+        PolicyProblem::new(set, policy, initial, PolicyProblemConfig::default(), 7)
+    }
+
+    /// Random search that keeps the best candidate: the derivative-free shape.
+    struct RandomSearch {
+        rng: crate::seed::Rng,
+        best: Option<(Vec<f64>, f64)>,
+    }
+    impl Optimizer for RandomSearch {
+        fn name(&self) -> &'static str {
+            "random"
+        }
+        fn init(&mut self, _: &mut dyn Problem) -> Result<(), SearchError> {
+            Ok(())
+        }
+        fn next_iter(&mut self, problem: &mut dyn Problem) -> Result<IterReport, SearchError> {
+            let obj = problem.objective().expect("objective");
+            let xs: Vec<Vec<f64>> = (0..6)
+                .map(|_| {
+                    (0..obj.dim())
+                        .map(|_| self.rng.random_range(-1.0..1.0))
+                        .collect()
+                })
+                .collect();
+            let costs = obj.evaluate(&xs)?;
+            for (x, c) in xs.into_iter().zip(costs) {
+                if self.best.as_ref().is_none_or(|b| c < b.1) {
+                    self.best = Some((x, c));
+                }
+            }
+            let best = self.best.as_ref().map_or(f64::INFINITY, |b| b.1);
+            Ok(IterReport {
+                best_cost: best,
+                mean_cost: best,
+                ..IterReport::default()
+            })
+        }
+        fn solution(&self) -> Option<(&[f64], f64)> {
+            self.best.as_ref().map(|(x, c)| (x.as_slice(), *c))
+        }
+        fn save_state(&self) -> Result<serde_json::Value, SearchError> {
+            Ok(serde_json::Value::Null)
+        }
+        fn load_state(&mut self, _: serde_json::Value) -> Result<(), SearchError> {
+            Ok(())
+        }
+    }
+
+    #[test]
+    fn issue_13_a_best_candidate_is_deployed_with_the_normaliser_it_was_scored_under() {
+        let mut problem = line_problem();
+        let mut opt = RandomSearch {
+            rng: seed::rng(3, "test", 0),
+            best: None,
+        };
+        let r = Executor::new(Budget::iterations(8))
+            .optimize(&mut opt, &mut problem)
+            .unwrap();
+        let scored = problem.best_scored().expect("a best candidate").clone();
+        assert_eq!(scored.params, r.best_params);
+        assert_eq!(scored.cost.to_bits(), r.best_cost.to_bits());
+        let deployed = problem.deployed_normalizer(&r.best_params).clone();
+        assert_eq!(deployed, scored.normalizer);
+        // Re-evaluated on the seeds it was scored on, it reproduces its logged score…
+        let again = problem
+            .rescore(&r.best_params, &deployed, scored.call)
+            .unwrap();
+        assert_eq!(again.to_bits(), r.best_cost.to_bits());
+        // …which the final normaliser would not (what the defect saved).
+        assert_ne!(problem.normalizer(), &deployed, "the normaliser moved on");
+        let wrong = problem
+            .rescore(&r.best_params, problem.normalizer(), scored.call)
+            .unwrap();
+        assert_ne!(wrong.to_bits(), r.best_cost.to_bits());
+    }
+
+    #[test]
+    fn every_iteration_scores_the_current_solution_on_fresh_seeds_and_counts_it() {
+        let mut problem = line_problem();
+        let mut opt = RandomSearch {
+            rng: seed::rng(4, "test", 0),
+            best: None,
+        };
+        let r = Executor::new(Budget::iterations(3))
+            .optimize(&mut opt, &mut problem)
+            .unwrap();
+        // 6 candidates × 1 task × 15 steps, plus one scoring episode, per iteration.
+        for (t, rec) in r.history.iter().enumerate() {
+            assert!(rec.current_cost.is_some());
+            assert_eq!(rec.env_steps, (t as u64 + 1) * (6 + 1) * 15);
+        }
+        // The best candidate's score on fresh seeds is a different number from
+        // its training score (other initial states), but of the same solution.
+        let last = r.history.last().unwrap();
+        assert_ne!(
+            last.current_cost.unwrap().to_bits(),
+            last.best_cost.to_bits()
+        );
     }
 }

@@ -238,8 +238,10 @@ impl<'a> Run<'a> {
         let completed = CompletedSearch {
             policy: TrainedPolicy {
                 policy: spec.policy,
+                // Deployed as it was scored: a best candidate with the normaliser
+                // of its evaluation, not the one the search ended with.
+                normalizer: problem.deployed_normalizer(&result.best_params).clone(),
                 params: result.best_params,
-                normalizer: problem.normalizer().clone(),
             },
             history: result.history,
             counts: result.counts,

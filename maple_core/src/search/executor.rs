@@ -84,8 +84,14 @@ pub struct IterRecord {
     pub evaluations: u64,
     pub episodes: u64,
     pub env_steps: u64,
+    /// The optimizer's own figure: the cost of its best candidate so far
+    /// (CMA-ES, RACOS) or of its last batch (TRPO).
     pub best_cost: f64,
     pub mean_cost: f64,
+    /// [`Problem::score`] of [`Optimizer::current`] after this iteration: the
+    /// deterministic cost of the solution as it stands, on fresh seeds.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub current_cost: Option<f64>,
     /// Seconds since the search started (including time before a resume).
     pub wall_time: f64,
     pub metrics: Vec<(String, f64)>,
@@ -239,6 +245,10 @@ impl<'o> Executor<'o> {
             }
             guard.end_iteration();
             iteration += 1;
+            let current_cost = match optimizer.current() {
+                Some(p) => guard.score(p, iteration)?,
+                None => None,
+            };
             let counts = guard.counts();
             let record = IterRecord {
                 iteration,
@@ -247,6 +257,7 @@ impl<'o> Executor<'o> {
                 env_steps: counts.env_steps,
                 best_cost: report.best_cost,
                 mean_cost: report.mean_cost,
+                current_cost,
                 wall_time: offset + start.elapsed().as_secs_f64(),
                 metrics: report.metrics,
             };
@@ -276,7 +287,7 @@ impl<'o> Executor<'o> {
             }
         };
         let (best_params, best_cost) = optimizer
-            .best()
+            .solution()
             .map(|(p, c)| (p.to_vec(), c))
             .unwrap_or_else(|| (Vec::new(), f64::INFINITY));
         Ok(SearchResult {

@@ -130,7 +130,7 @@ mod tests {
                 ..IterReport::default()
             })
         }
-        fn best(&self) -> Option<(&[f64], f64)> {
+        fn solution(&self) -> Option<(&[f64], f64)> {
             self.best.as_ref().map(|(x, f)| (x.as_slice(), *f))
         }
         fn save_state(&self) -> Result<serde_json::Value, SearchError> {

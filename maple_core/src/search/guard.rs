@@ -143,6 +143,15 @@ impl Problem for Guard<'_> {
     fn end_iteration(&mut self) {
         self.inner.end_iteration();
     }
+    fn score(&mut self, params: &[f64], iteration: u64) -> Result<Option<f64>, SearchError> {
+        let cost = self.inner.score(params, iteration)?;
+        if let Some(c) = cost
+            && !c.is_finite()
+        {
+            return Err(SearchError::NonFinite(c, 0));
+        }
+        Ok(cost)
+    }
     fn save_state(&self) -> Option<serde_json::Value> {
         self.inner.save_state()
     }

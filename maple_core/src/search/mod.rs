@@ -132,6 +132,15 @@ pub trait Problem {
     /// Called by the executor after every iteration (e.g. to fold the iteration's
     /// observation statistics into the normaliser, ARS-style).
     fn end_iteration(&mut self) {}
+    /// The cost of `params` as it would be deployed now, on fresh evaluation
+    /// seeds for `iteration` (none of the search's own), counted like any
+    /// rollout but teaching the problem nothing (no normaliser statistics).
+    /// The executor calls it after every iteration with the optimizer's
+    /// [`Optimizer::current`], so curves of different optimizers measure the
+    /// same thing. `None`: the problem has no such score (test functions).
+    fn score(&mut self, _params: &[f64], _iteration: u64) -> Result<Option<f64>, SearchError> {
+        Ok(None)
+    }
     /// The problem's own state for a checkpoint (counters, normaliser, seeds
     /// used); `None` when it has nothing to save.
     fn save_state(&self) -> Option<serde_json::Value> {
@@ -164,10 +173,16 @@ pub trait Optimizer: Send {
     /// One iteration: draw/evaluate through the problem, update the internal state.
     fn next_iter(&mut self, problem: &mut dyn Problem) -> Result<IterReport, SearchError>;
     /// The solution to deploy and its cost: the best candidate evaluated so far
-    /// for derivative-free methods; for TRPO, which evaluates no candidates,
-    /// the current policy and the cost of its last batch. `None` before the
-    /// first iteration.
-    fn best(&self) -> Option<(&[f64], f64)>;
+    /// for derivative-free methods (CMA-ES, RACOS); for TRPO, which evaluates
+    /// no candidates, the current policy and the cost of its last batch.
+    /// `None` before the first iteration.
+    fn solution(&self) -> Option<(&[f64], f64)>;
+    /// The solution as it stands now, for the learning curve: CMA-ES's
+    /// distribution mean, RACOS's best so far, TRPO's policy mean.
+    /// Defaults to [`Optimizer::solution`].
+    fn current(&self) -> Option<&[f64]> {
+        self.solution().map(|(p, _)| p)
+    }
     /// The full internal state (for checkpoints), including the RNG.
     fn save_state(&self) -> Result<serde_json::Value, SearchError>;
     /// Restore a state written by [`Optimizer::save_state`].

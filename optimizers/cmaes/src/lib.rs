@@ -681,8 +681,13 @@ impl Optimizer for CmaEs {
         })
     }
 
-    fn best(&self) -> Option<(&[f64], f64)> {
+    fn solution(&self) -> Option<(&[f64], f64)> {
         self.best.as_ref().map(|(x, f)| (x.as_slice(), *f))
+    }
+
+    /// The distribution mean.
+    fn current(&self) -> Option<&[f64]> {
+        self.mean()
     }
 
     fn save_state(&self) -> Result<serde_json::Value, SearchError> {

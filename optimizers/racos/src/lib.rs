@@ -699,7 +699,7 @@ impl Optimizer for Racos {
         Ok(report)
     }
 
-    fn best(&self) -> Option<(&[f64], f64)> {
+    fn solution(&self) -> Option<(&[f64], f64)> {
         self.data.as_ref().map(|d| (d.best.x.as_slice(), d.best.f))
     }
 

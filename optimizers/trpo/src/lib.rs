@@ -26,7 +26,7 @@
 //! use maple_core::search::Optimizer;
 //! let trpo = Trpo::new(TrpoConfig { steps_per_iteration: 1024, ..TrpoConfig::default() }, 7).unwrap();
 //! assert_eq!(trpo.name(), "trpo");
-//! assert!(trpo.best().is_none()); // no policy before the first iteration
+//! assert!(trpo.solution().is_none()); // no policy before the first iteration
 //! ```
 #![forbid(unsafe_code)]
 
@@ -365,7 +365,7 @@ mod bits_opt {
 ///
 /// The policy is the problem's feed-forward policy (linear or tanh MLP) as the
 /// Gaussian mean, with a state-independent log σ that TRPO optimises too (it
-/// is part of the natural-gradient step, and stays internal: [`Optimizer::best`]
+/// is part of the natural-gradient step, and stays internal: [`Optimizer::solution`]
 /// returns the mean parameters only). The value network is TRPO's own.
 ///
 /// Failure modes: [`SearchError::MissingCapability`] for a problem without
@@ -941,7 +941,7 @@ impl Optimizer for Trpo {
     }
 
     /// The current policy-mean parameters and −(mean return of the last batch).
-    fn best(&self) -> Option<(&[f64], f64)> {
+    fn solution(&self) -> Option<(&[f64], f64)> {
         let st = self.state.as_ref()?;
         Some((&st.params, st.last_cost?))
     }

@@ -239,7 +239,7 @@ fn warm_start_uses_the_given_parameters() {
     trpo.init(&mut p).unwrap();
     trpo.next_iter(&mut p).unwrap();
     let moved = trpo
-        .best()
+        .solution()
         .unwrap()
         .0
         .iter()
@@ -278,7 +278,7 @@ fn refuses_problems_without_trajectories_and_recurrent_policies() {
         trpo.next_iter(&mut p).is_err(),
         "an iteration before init is refused"
     );
-    assert!(trpo.best().is_none());
+    assert!(trpo.solution().is_none());
 }
 
 /// A source that hands out one fixed synthetic batch: times the update alone.
