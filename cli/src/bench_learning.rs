@@ -1,9 +1,10 @@
 //! `maple bench learning`: single-task learning curves of several optimizers on
 //! one env, several seeds each, on the env's default task, with one combined
-//! CSV, an SVG (episodes on the x axis) and a table of final returns.
+//! CSV, a figure (mean ± std over seeds against episodes, SVG and PNG) and a
+//! table of final returns.
 
 use crate::config::RunConfig;
-use crate::plots::{self, Series};
+use crate::plots::{Figure, Panel, Series};
 use crate::plugins::PluginArgs;
 use anyhow::Context;
 use maple_core::env::TaskParamSpec;
@@ -69,9 +70,10 @@ pub fn run(a: BenchLearningArgs) -> anyhow::Result<ExitCode> {
         .context("cannot start worker threads")?;
     let mut csv =
         String::from("optimizer,seed,iteration,episodes,env_steps,train_return,wall_time\n");
-    let mut series = Vec::new();
+    let mut panel = Panel::new("", "episodes", "training return (mean ± std over seeds)");
     let mut rows = Vec::new();
     for opt in a.optimizers.split(',').map(str::trim) {
+        let mut curves = Vec::new();
         for &seed in &seeds {
             let cfg = RunConfig {
                 env: a.env.clone(),
@@ -124,14 +126,12 @@ pub fn run(a: BenchLearningArgs) -> anyhow::Result<ExitCode> {
                     h.iteration, h.episodes, h.env_steps, -h.best_cost, h.wall_time
                 );
             }
-            series.push(Series {
-                name: format!("{opt} s{seed}"),
-                points: run
-                    .history
+            curves.push(
+                run.history
                     .iter()
                     .map(|h| (h.episodes as f64, -h.best_cost))
                     .collect(),
-            });
+            );
             let final_return = out.train_returns[0];
             eprintln!(
                 "{opt} seed {seed}: final return {final_return:.1} after {} env steps, {wall:.1} s",
@@ -143,17 +143,16 @@ pub fn run(a: BenchLearningArgs) -> anyhow::Result<ExitCode> {
                 "iterations": run.history.len(), "wall_time": wall,
             }));
         }
+        panel = panel.with_series(Series::mean_std(opt, &curves));
     }
     crate::train::write(&a.out.join("learning.csv"), &csv)?;
-    crate::train::write(
-        &a.out.join("learning_episodes.svg"),
-        &plots::line_chart(
-            &format!("{}: single-task learning curves", a.env),
-            "episodes",
-            "training return",
-            &series,
-        ),
-    )?;
+    Figure::new(format!(
+        "{}: single-task learning curves ({} seeds)",
+        a.env,
+        seeds.len()
+    ))
+    .with_panel(panel)
+    .save(&a.out.join("learning_episodes"))?;
     // Table: mean ± std of the final deterministic return over seeds.
     let mut table = String::from(
         "| optimizer | seeds | final return (mean ± std) | env steps | wall time (s, mean) |\n| --- | ---: | ---: | ---: | ---: |\n",

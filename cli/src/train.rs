@@ -2,7 +2,7 @@
 
 use crate::config::RunConfig;
 use crate::optimizers;
-use crate::plots::{self, Series};
+use crate::plots::{Figure, HeatMap, Panel, Series};
 use crate::plugins::PluginArgs;
 use crate::progress::Progress;
 use anyhow::{Context, bail};
@@ -267,42 +267,27 @@ pub(crate) fn write_run_folder(
 
     let label = format!("{} / {} on {}", cfg.method, cfg.optimizer, cfg.env);
     if !out.curve.is_empty() {
-        let by_iter = Series {
-            name: cfg.method.clone(),
-            points: out
-                .curve
-                .iter()
-                .enumerate()
-                .map(|(t, r)| ((t + 1) as f64, *r))
-                .collect(),
-        };
-        write(
-            &dir.join("learning_curve.svg"),
-            &plots::line_chart(
-                &label,
-                "iteration",
-                "mean return over training tasks",
-                &[by_iter],
-            ),
-        )?;
-        let by_steps = Series {
-            name: cfg.method.clone(),
-            points: out
-                .curve_env_steps
-                .iter()
-                .zip(&out.curve)
-                .map(|(s, r)| (*s as f64, *r))
-                .collect(),
-        };
-        write(
-            &dir.join("learning_curve_steps.svg"),
-            &plots::line_chart(
-                &label,
-                "env steps",
-                "mean return over training tasks",
-                &[by_steps],
-            ),
-        )?;
+        let by_iter = out
+            .curve
+            .iter()
+            .enumerate()
+            .map(|(t, r)| ((t + 1) as f64, *r));
+        let by_steps = out
+            .curve_env_steps
+            .iter()
+            .zip(&out.curve)
+            .map(|(s, r)| (*s as f64, *r));
+        for (stem, x_label, points) in [
+            ("learning_curve", "iteration", by_iter.collect::<Vec<_>>()),
+            ("learning_curve_steps", "env steps", by_steps.collect()),
+        ] {
+            Figure::new(label.as_str())
+                .with_panel(
+                    Panel::new("", x_label, "mean return over training tasks")
+                        .with_series(Series::line(cfg.method.as_str(), points)),
+                )
+                .save(&dir.join(stem))?;
+        }
     }
     if let Some(rm) = &out.reward_matrix {
         let mut csv = String::from("task");
@@ -326,36 +311,37 @@ pub(crate) fn write_run_folder(
             .iter()
             .map(|&i| order.iter().map(|&j| vectors[i][j]).collect())
             .collect();
-        write(
-            &dir.join("reward_matrix.svg"),
-            &plots::heat_map(
-                &format!(
-                    "normalised reward vectors (K = {}), sorted by group",
-                    out.meta.k
-                ),
-                "task i",
-                "prototype j",
-                &sorted,
+        HeatMap {
+            title: format!(
+                "normalised reward vectors (K = {}), sorted by group",
+                out.meta.k
             ),
-        )?;
+            row_label: "task i".into(),
+            col_label: "prototype j".into(),
+            values: sorted,
+        }
+        .save(&dir.join("reward_matrix"))?;
     }
     if !out.meta.groups.is_empty() && !names.is_empty() {
-        let pts: Vec<(f64, f64, usize)> = out
-            .meta
-            .train_tasks
-            .iter()
-            .zip(&out.meta.groups)
-            .map(|(t, g)| (t[0], t.get(1).copied().unwrap_or(0.0), *g))
-            .collect();
-        write(
-            &dir.join("groups.svg"),
-            &plots::scatter(
-                "training tasks by group",
-                &names[0],
-                names.get(1).map_or("-", |s| s.as_str()),
-                &pts,
-            ),
-        )?;
+        let mut panel = Panel::new(
+            "",
+            names[0].as_str(),
+            names.get(1).map_or("-", |s| s.as_str()),
+        );
+        for g in 0..=out.meta.groups.iter().copied().max().unwrap_or(0) {
+            let points = out
+                .meta
+                .train_tasks
+                .iter()
+                .zip(&out.meta.groups)
+                .filter(|(_, group)| **group == g)
+                .map(|(t, _)| (t[0], t.get(1).copied().unwrap_or(0.0)))
+                .collect();
+            panel = panel.with_series(Series::markers(format!("group {g}"), points));
+        }
+        Figure::new("training tasks by group")
+            .with_panel(panel)
+            .save(&dir.join("groups"))?;
     }
 
     let summary = serde_json::json!({
