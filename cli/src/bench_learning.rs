@@ -4,6 +4,7 @@
 //! table of final returns.
 
 use crate::config::RunConfig;
+use crate::csv_file::CsvFile;
 use crate::plots::{Figure, Panel, Series};
 use crate::plugins::PluginArgs;
 use anyhow::Context;
@@ -68,8 +69,15 @@ pub fn run(a: BenchLearningArgs) -> anyhow::Result<ExitCode> {
         .num_threads(a.threads)
         .build()
         .context("cannot start worker threads")?;
-    let mut csv =
-        String::from("optimizer,seed,iteration,episodes,env_steps,train_return,wall_time\n");
+    let mut csv = CsvFile::new([
+        "optimizer",
+        "seed",
+        "iteration",
+        "episodes",
+        "env_steps",
+        "train_return",
+        "wall_time",
+    ])?;
     let mut panel = Panel::new("", "episodes", "training return (mean ± std over seeds)");
     let mut rows = Vec::new();
     for opt in a.optimizers.split(',').map(str::trim) {
@@ -117,14 +125,18 @@ pub fn run(a: BenchLearningArgs) -> anyhow::Result<ExitCode> {
             )?;
             let (out, wall) =
                 crate::train::train_in(&cfg, &resolved, factory, distribution, &dir, false, &pool)?;
-            crate::train::write_run_folder(&dir, &cfg, &out, wall)?;
+            crate::run_folder::write_run_folder(&dir, &cfg, &out, wall)?;
             let run = &out.runs["single-0"];
             for h in &run.history {
-                let _ = writeln!(
-                    csv,
-                    "{opt},{seed},{},{},{},{},{:.3}",
-                    h.iteration, h.episodes, h.env_steps, -h.best_cost, h.wall_time
-                );
+                csv.row([
+                    opt.to_string(),
+                    seed.to_string(),
+                    h.iteration.to_string(),
+                    h.episodes.to_string(),
+                    h.env_steps.to_string(),
+                    (-h.best_cost).to_string(),
+                    format!("{:.3}", h.wall_time),
+                ])?;
             }
             curves.push(
                 run.history
@@ -145,7 +157,7 @@ pub fn run(a: BenchLearningArgs) -> anyhow::Result<ExitCode> {
         }
         panel = panel.with_series(Series::mean_std(opt, &curves));
     }
-    crate::train::write(&a.out.join("learning.csv"), &csv)?;
+    csv.write(&a.out.join("learning.csv"))?;
     Figure::new(format!(
         "{}: single-task learning curves ({} seeds)",
         a.env,

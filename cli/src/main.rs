@@ -8,12 +8,14 @@ mod bench_envs;
 mod bench_learning;
 mod bench_optimizers;
 mod config;
+mod csv_file;
 mod envs;
 mod optimizers;
 mod plots;
 mod plugins;
 mod progress;
 mod reuse;
+mod run_folder;
 mod train;
 
 /// maple: reusable policies over a distribution of RL tasks (MAPLE, shallow trails).

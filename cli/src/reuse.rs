@@ -1,10 +1,10 @@
 //! `maple reuse`: score a trained meta-policy on unseen tasks.
 
 use crate::config::RunConfig;
+use crate::csv_file::CsvFile;
 use crate::plugins::PluginArgs;
 use anyhow::Context;
 use maple_core::artifact::MetaPolicy;
-use std::fmt::Write as _;
 use std::path::PathBuf;
 use std::process::ExitCode;
 
@@ -54,21 +54,18 @@ pub fn run(a: ReuseArgs) -> anyhow::Result<ExitCode> {
         pool.install(|| maple_core::maple::reuse(&meta, factory, &tasks, a.episodes, a.seed))?;
     let mean = results.iter().map(|r| r.ret).sum::<f64>() / results.len() as f64;
 
-    let mut csv = String::from("task,");
-    for p in &meta.distribution.params {
-        let _ = write!(csv, "{},", p.name);
-    }
-    csv.push_str("group,return\n");
+    let header = std::iter::once("task")
+        .chain(meta.distribution.params.iter().map(|p| p.name.as_str()))
+        .chain(["group", "return"]);
+    let mut csv = CsvFile::new(header)?;
     for (i, r) in results.iter().enumerate() {
-        let _ = write!(csv, "{i},");
-        for v in &r.params {
-            let _ = write!(csv, "{v},");
-        }
-        let _ = writeln!(csv, "{},{}", r.group, r.ret);
+        let row = std::iter::once(i.to_string())
+            .chain(r.params.iter().map(f64::to_string))
+            .chain([r.group.to_string(), r.ret.to_string()]);
+        csv.row(row)?;
     }
     let csv_path = a.run.join(format!("reuse-s{}.csv", a.seed));
-    maple_core::artifact::write_atomic(&csv_path, csv.as_bytes())
-        .with_context(|| format!("cannot write {}", csv_path.display()))?;
+    csv.write(&csv_path)?;
     let report = serde_json::json!({
         "method": meta.method,
         "env": meta.env_id,

@@ -1,0 +1,366 @@
+//! The result files of a run folder, written once training has finished:
+//! the artifact, CSVs, figures (SVG and PNG) and `summary.json`.
+//!
+//! | file | what |
+//! | --- | --- |
+//! | `meta_policy.json` | the meta-policy artifact (`maple reuse` reads it) |
+//! | `returns.csv` | iteration, env_steps, mean_train_return |
+//! | `runs.csv` | every policy search's own history |
+//! | `train_tasks.csv` | task, its parameters, group, train_return |
+//! | `reward_matrix.csv` | task, prototype_0 … (methods with trails) |
+//! | `learning_curve`, `learning_curve_steps` | the curve against iterations and env steps |
+//! | `reward_matrix` | heat map of the reward vectors, rows sorted by group |
+//! | `groups` | training tasks by group on their first two parameters |
+//! | `summary.json` | [`Summary`] |
+
+use crate::config::RunConfig;
+use crate::csv_file::CsvFile;
+use crate::plots::{Figure, HeatMap, Panel, Series};
+use crate::train::{mean, write};
+use maple_core::maple::{StageTimes, TrainOutcome};
+use serde::Serialize;
+use std::path::Path;
+
+/// `summary.json`, also printed by `maple train --json`.
+#[derive(Debug, Serialize)]
+pub(crate) struct Summary<'a> {
+    pub env: &'a str,
+    pub method: &'a str,
+    pub optimizer: &'a str,
+    pub policy: &'a str,
+    pub seed: u64,
+    /// m, the number of training tasks.
+    pub train_tasks: usize,
+    /// K, the number of groups.
+    pub k: usize,
+    pub groups: &'a [usize],
+    pub ddcrp_mean_tables: Option<f64>,
+    pub mean_return_per_iteration: &'a [f64],
+    pub env_steps_per_iteration: &'a [u64],
+    pub train_returns: &'a [f64],
+    pub mean_train_return: f64,
+    pub env_steps: u64,
+    pub episodes: u64,
+    pub evaluations: u64,
+    /// Seconds.
+    pub wall_time: f64,
+    pub stage_times: &'a StageTimes,
+    /// The artifact's file name inside the run folder.
+    pub artifact: &'static str,
+}
+
+/// Write every result file of `out` into `dir`; returns the summary.
+pub(crate) fn write_run_folder<'a>(
+    dir: &Path,
+    cfg: &'a RunConfig,
+    out: &'a TrainOutcome,
+    wall: f64,
+) -> anyhow::Result<Summary<'a>> {
+    out.meta.save(&dir.join("meta_policy.json"))?;
+    let names: Vec<&str> = out
+        .meta
+        .distribution
+        .params
+        .iter()
+        .map(|p| p.name.as_str())
+        .collect();
+    returns_csv(out)?.write(&dir.join("returns.csv"))?;
+    runs_csv(out)?.write(&dir.join("runs.csv"))?;
+    train_tasks_csv(&names, out)?.write(&dir.join("train_tasks.csv"))?;
+
+    let label = format!("{} / {} on {}", cfg.method, cfg.optimizer, cfg.env);
+    if !out.curve.is_empty() {
+        let by_iter = out
+            .curve
+            .iter()
+            .enumerate()
+            .map(|(t, r)| ((t + 1) as f64, *r));
+        let by_steps = out
+            .curve_env_steps
+            .iter()
+            .zip(&out.curve)
+            .map(|(s, r)| (*s as f64, *r));
+        for (stem, x_label, points) in [
+            ("learning_curve", "iteration", by_iter.collect::<Vec<_>>()),
+            ("learning_curve_steps", "env steps", by_steps.collect()),
+        ] {
+            Figure::new(label.as_str())
+                .with_panel(
+                    Panel::new("", x_label, "mean return over training tasks")
+                        .with_series(Series::line(cfg.method.as_str(), points)),
+                )
+                .save(&dir.join(stem))?;
+        }
+    }
+    if let Some(rm) = &out.reward_matrix {
+        let mut header = vec!["task".to_string()];
+        header.extend((0..rm.returns.len()).map(|j| format!("prototype_{j}")));
+        let mut csv = CsvFile::new(header)?;
+        for (i, row) in rm.returns.iter().enumerate() {
+            csv.row(std::iter::once(i.to_string()).chain(row.iter().map(f64::to_string)))?;
+        }
+        csv.write(&dir.join("reward_matrix.csv"))?;
+        // Rows sorted by group so that blocks are visible.
+        let mut order: Vec<usize> = (0..rm.returns.len()).collect();
+        order.sort_by_key(|&i| (out.meta.groups.get(i).copied().unwrap_or(0), i));
+        let vectors = rm.reward_vectors();
+        HeatMap {
+            title: format!(
+                "normalised reward vectors (K = {}), sorted by group",
+                out.meta.k
+            ),
+            row_label: "task i".into(),
+            col_label: "prototype j".into(),
+            values: order
+                .iter()
+                .map(|&i| order.iter().map(|&j| vectors[i][j]).collect())
+                .collect(),
+        }
+        .save(&dir.join("reward_matrix"))?;
+    }
+    if !out.meta.groups.is_empty() && !names.is_empty() {
+        let mut panel = Panel::new("", names[0], names.get(1).copied().unwrap_or("-"));
+        for g in 0..=out.meta.groups.iter().copied().max().unwrap_or(0) {
+            let points = out
+                .meta
+                .train_tasks
+                .iter()
+                .zip(&out.meta.groups)
+                .filter(|(_, group)| **group == g)
+                .map(|(t, _)| (t[0], t.get(1).copied().unwrap_or(0.0)))
+                .collect();
+            panel = panel.with_series(Series::markers(format!("group {g}"), points));
+        }
+        Figure::new("training tasks by group")
+            .with_panel(panel)
+            .save(&dir.join("groups"))?;
+    }
+
+    let summary = Summary {
+        env: &cfg.env,
+        method: &cfg.method,
+        optimizer: &cfg.optimizer,
+        policy: &cfg.policy,
+        seed: cfg.seed,
+        train_tasks: out.meta.train_tasks.len(),
+        k: out.meta.k,
+        groups: &out.meta.groups,
+        ddcrp_mean_tables: out.ddcrp_mean_tables,
+        mean_return_per_iteration: &out.curve,
+        env_steps_per_iteration: &out.curve_env_steps,
+        train_returns: &out.train_returns,
+        mean_train_return: mean(&out.train_returns),
+        env_steps: out.counts.env_steps,
+        episodes: out.counts.episodes,
+        evaluations: out.counts.evaluations,
+        wall_time: wall,
+        stage_times: &out.stage_times,
+        artifact: "meta_policy.json",
+    };
+    write(
+        &dir.join("summary.json"),
+        &serde_json::to_string_pretty(&summary)?,
+    )?;
+    Ok(summary)
+}
+
+/// The curve of the mean training return per iteration.
+fn returns_csv(out: &TrainOutcome) -> anyhow::Result<CsvFile> {
+    let mut csv = CsvFile::new(["iteration", "env_steps", "mean_train_return"])?;
+    for (t, (r, s)) in out.curve.iter().zip(&out.curve_env_steps).enumerate() {
+        csv.row([(t + 1).to_string(), s.to_string(), r.to_string()])?;
+    }
+    Ok(csv)
+}
+
+/// Every policy search's own history, by run label.
+fn runs_csv(out: &TrainOutcome) -> anyhow::Result<CsvFile> {
+    let mut csv = CsvFile::new([
+        "run",
+        "iteration",
+        "evaluations",
+        "episodes",
+        "env_steps",
+        "best_return",
+        "mean_return",
+        "wall_time",
+    ])?;
+    for (label, run) in &out.runs {
+        for h in &run.history {
+            csv.row([
+                label.clone(),
+                h.iteration.to_string(),
+                h.evaluations.to_string(),
+                h.episodes.to_string(),
+                h.env_steps.to_string(),
+                (-h.best_cost).to_string(),
+                (-h.mean_cost).to_string(),
+                format!("{:.3}", h.wall_time),
+            ])?;
+        }
+    }
+    Ok(csv)
+}
+
+/// Training tasks: index, parameters (one column each, named by the plugin),
+/// group (empty without groups) and final return.
+fn train_tasks_csv(names: &[&str], out: &TrainOutcome) -> anyhow::Result<CsvFile> {
+    let header = std::iter::once("task")
+        .chain(names.iter().copied())
+        .chain(["group", "train_return"]);
+    let mut csv = CsvFile::new(header)?;
+    for (i, tau) in out.meta.train_tasks.iter().enumerate() {
+        let group = out
+            .meta
+            .groups
+            .get(i)
+            .map_or(String::new(), |g| g.to_string());
+        let row = std::iter::once(i.to_string())
+            .chain(tau.iter().map(f64::to_string))
+            .chain([group, out.train_returns[i].to_string()]);
+        csv.row(row)?;
+    }
+    Ok(csv)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use maple_core::artifact::MetaPolicy;
+    use maple_core::env::TaskParamSpec;
+    use maple_core::search::Counts;
+    use maple_core::task::TaskDistribution;
+    use maple_core::trail::RewardMatrix;
+
+    /// An outcome of two groups over two plugin-named parameters, without policies.
+    fn outcome(names: [&str; 2]) -> TrainOutcome {
+        let params = names
+            .iter()
+            .map(|n| TaskParamSpec {
+                name: n.to_string(),
+                low: 0.0,
+                high: 1.0,
+                default_value: 0.5,
+            })
+            .collect();
+        TrainOutcome {
+            meta: MetaPolicy {
+                method: "maple-p".into(),
+                env_id: "Toy-v0".into(),
+                config: serde_json::Value::Null,
+                distribution: TaskDistribution::from_params(params).unwrap(),
+                train_tasks: vec![vec![0.25, 0.5], vec![0.75, 0.125], vec![0.5, 1.0]],
+                groups: vec![0, 1, 0],
+                k: 2,
+                classifier: None,
+                policies: Vec::new(),
+                prototypes: Vec::new(),
+                eval_episodes: 1,
+            },
+            reward_matrix: Some(RewardMatrix {
+                returns: vec![vec![1.0, -2.0, 0.5]; 3],
+                env_steps: 9,
+            }),
+            ddcrp_mean_tables: Some(2.5),
+            curve: vec![-3.0, -1.5],
+            curve_env_steps: vec![100, 200],
+            train_returns: vec![-1.0, -2.0, -0.5],
+            counts: Counts {
+                evaluations: 4,
+                episodes: 8,
+                env_steps: 200,
+            },
+            stage_times: StageTimes::default(),
+            runs: Default::default(),
+        }
+    }
+
+    #[test]
+    fn a_parameter_name_with_a_comma_and_a_quote_round_trips() {
+        let dir = tempfile::tempdir().unwrap();
+        let name = r#"leg "front, left" length"#;
+        let out = outcome([name, "mass"]);
+        write_run_folder(dir.path(), &RunConfig::default(), &out, 1.0).unwrap();
+        let mut reader = csv::Reader::from_path(dir.path().join("train_tasks.csv")).unwrap();
+        assert_eq!(
+            reader.headers().unwrap(),
+            vec!["task", name, "mass", "group", "train_return"]
+        );
+        let rows: Vec<csv::StringRecord> = reader.records().map(Result::unwrap).collect();
+        assert_eq!(rows[1], vec!["1", "0.75", "0.125", "1", "-2"]);
+        assert_eq!(rows.len(), 3);
+    }
+
+    #[test]
+    fn the_run_folder_holds_every_file_with_its_columns() {
+        let dir = tempfile::tempdir().unwrap();
+        let out = outcome(["x", "y"]);
+        let cfg = RunConfig::default();
+        let summary = write_run_folder(dir.path(), &cfg, &out, 1.0).unwrap();
+        for stem in [
+            "learning_curve",
+            "learning_curve_steps",
+            "reward_matrix",
+            "groups",
+        ] {
+            for ext in ["svg", "png"] {
+                let f = dir.path().join(format!("{stem}.{ext}"));
+                assert!(f.is_file(), "{} missing", f.display());
+            }
+        }
+        let returns = std::fs::read_to_string(dir.path().join("returns.csv")).unwrap();
+        assert_eq!(
+            returns,
+            "iteration,env_steps,mean_train_return\n1,100,-3\n2,200,-1.5\n"
+        );
+        let rm = std::fs::read_to_string(dir.path().join("reward_matrix.csv")).unwrap();
+        assert_eq!(
+            rm.lines().next(),
+            Some("task,prototype_0,prototype_1,prototype_2")
+        );
+        assert_eq!(rm.lines().nth(1), Some("0,1,-2,0.5"));
+        // summary.json: the keys and values `maple train --json` has always printed.
+        let json: serde_json::Value = serde_json::from_str(
+            &std::fs::read_to_string(dir.path().join("summary.json")).unwrap(),
+        )
+        .unwrap();
+        assert_eq!(json, serde_json::to_value(&summary).unwrap());
+        let keys: Vec<&str> = json
+            .as_object()
+            .unwrap()
+            .keys()
+            .map(String::as_str)
+            .collect();
+        assert_eq!(
+            keys,
+            [
+                "artifact",
+                "ddcrp_mean_tables",
+                "env",
+                "env_steps",
+                "env_steps_per_iteration",
+                "episodes",
+                "evaluations",
+                "groups",
+                "k",
+                "mean_return_per_iteration",
+                "mean_train_return",
+                "method",
+                "optimizer",
+                "policy",
+                "seed",
+                "stage_times",
+                "train_returns",
+                "train_tasks",
+                "wall_time",
+            ]
+        );
+        assert_eq!(json["mean_train_return"], serde_json::json!(-7.0 / 6.0));
+        assert_eq!(json["groups"], serde_json::json!([0, 1, 0]));
+        assert_eq!(json["train_tasks"], 3);
+        // Two groups in the scatter's legend.
+        let svg = std::fs::read_to_string(dir.path().join("groups.svg")).unwrap();
+        let legend = |g: &str| svg.contains(&format!("\n{g}\n</text>"));
+        assert!(legend("group 0") && legend("group 1") && !legend("group 2"));
+    }
+}
