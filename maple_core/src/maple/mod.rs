@@ -29,6 +29,7 @@ pub mod tasks;
 pub mod trails;
 
 pub use classifier::GroupClassifier;
+pub use curve::TrainingCurve;
 pub use grouping::Grouping;
 pub use reuse::{ReuseResult, reuse};
 pub use reward_matrix::RewardMatrix;
@@ -223,10 +224,9 @@ pub struct TrainOutcome {
     pub reward_matrix: Option<RewardMatrix>,
     /// dd-CRP's mean table count (grouped methods).
     pub ddcrp_mean_tables: Option<f64>,
-    /// Mean training return after each iteration (Q1's curve).
-    pub curve: Vec<f64>,
-    /// Cumulative env steps at each point of the curve (all searches so far).
-    pub curve_env_steps: Vec<u64>,
+    /// Mean training return after each iteration (Q1's curve), with the env
+    /// steps of the whole run at each point.
+    pub curve: TrainingCurve,
     /// Final deterministic return of the meta-policy on each training task.
     pub train_returns: Vec<f64>,
     pub counts: Counts,
@@ -443,7 +443,8 @@ impl<'a> Trainer<'a> {
         let searches = self.run.searches().clone();
 
         // Training curve: mean over training tasks of each search's return per iteration.
-        let (curve, curve_env_steps) = curve::training_curve(&searches, &curve_parts, m);
+        let matrix_steps = reward_matrix.as_ref().map_or(0, |r| r.env_steps);
+        let curve = curve::training_curve(&searches, &curve_parts, m, matrix_steps);
 
         // The meta-policy's final return on each training task.
         reporter.stage("evaluating on training tasks");
@@ -508,7 +509,6 @@ impl<'a> Trainer<'a> {
             reward_matrix,
             ddcrp_mean_tables: grouping.ddcrp_mean_tables,
             curve,
-            curve_env_steps,
             train_returns,
             counts,
             stage_times: times,
