@@ -15,7 +15,13 @@
 //! layout of `maple_core::policy` (batched on nalgebra) and checked against
 //! finite differences in the tests.
 //!
-//! Determinism: all linear algebra is single-threaded; trajectories come
+//! Speed: every pass over the batch is a few gemm calls per layer on row
+//! chunks of the batch (module `chunks`), run on the rayon pool, with buffers
+//! reused from pass to pass (module `net`).
+//!
+//! Determinism: the chunks have a fixed number of rows and their partial sums
+//! are added in chunk order, so the linear algebra gives the same bits on any
+//! number of threads; trajectories come
 //! from the problem, which is bit-identical across rayon thread counts; the
 //! only randomness of TRPO itself (initial weights, critic minibatch order)
 //! comes from child seeds derived from the construction seed by label and
@@ -30,16 +36,19 @@
 //! ```
 #![forbid(unsafe_code)]
 
+mod chunks;
 mod gaussian;
 mod net;
 
+use chunks::Chunks;
 use maple_core::policy::{Mlp, Policy};
 use maple_core::rollout::Batch;
 use maple_core::search::{IterReport, Optimizer, Problem, SearchError, TrajectorySource};
 use maple_core::seed;
 use nalgebra::DMatrix;
-use net::{Forward, Net};
+use net::Net;
 use rand::seq::SliceRandom;
+use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 use thiserror::Error;
 
@@ -53,8 +62,9 @@ use thiserror::Error;
 #[serde(default)]
 pub struct TrpoConfig {
     /// Minimum env steps sampled per iteration (SB3 `n_steps · n_envs`): default
-    /// 2048. Whole episodes are run, one per task per round, so a batch may be
-    /// longer.
+    /// 2048. Whole episodes are run in rounds of parallel episodes (the
+    /// problem's `n_envs`, default 2: ⌈n_envs / m⌉ per task per round), so a
+    /// batch may be longer: 4,000 steps for 1,000-step episodes and `n_envs` 2.
     pub steps_per_iteration: usize,
     /// Discount γ: default 0.99 (zoo Swimmer: 0.9999).
     pub gamma: f64,
@@ -459,7 +469,9 @@ impl Trpo {
 
         // 2. GAE (GAE paper eq. 16) with V from the current critic; time-limit
         //    truncations bootstrap V(final input), terminations do not.
-        let values = column(vf.forward(&st.value_params, &data.inputs).output());
+        let mut value_chunks = Chunks::split(&data.inputs, CHUNK_ROWS);
+        value_chunks.forward(&vf, &st.value_params);
+        let values = column(&value_chunks.output());
         let bootstrap = column(vf.forward(&st.value_params, &data.final_inputs).output());
         let (mut adv, returns) = gae(&data, &values, &bootstrap, config.gamma, config.gae_lambda);
         if config.normalize_advantage {
@@ -467,43 +479,50 @@ impl Trpo {
         }
 
         // 3. Policy gradient of the surrogate L(θ) = mean(r_θ A) at θ_old (TRPO eq. 14).
-        let old = pi.forward(&st.params, &data.inputs);
-        let old_log_prob = gaussian::log_prob(old.output(), &data.actions, &st.log_std);
-        let g = policy_gradient(&pi, &st.params, &old, &data.actions, &st.log_std, &adv);
+        let mut chunks = Chunks::split(&data.inputs, CHUNK_ROWS);
+        chunks.forward(&pi, &st.params);
+        let old_mu = chunks.output();
+        let old_log_prob = gaussian::log_prob(&old_mu, &data.actions, &st.log_std);
+        let g = policy_gradient(
+            &pi,
+            &st.params,
+            &mut chunks,
+            &old_mu,
+            &data.actions,
+            &st.log_std,
+            &adv,
+        );
 
         // 4. Conjugate gradient: s ≈ (F + cI)⁻¹ g (Appendix C).
-        let fisher = Fisher {
-            net: &pi,
-            params: &st.params,
-            fwd: &old,
-            log_std: &st.log_std,
-            damping: config.cg_damping,
-        };
+        let mut fisher = Fisher::new(&pi, &st.params, &mut chunks, &st.log_std, config.cg_damping);
         let s = conjugate_gradient(
-            |v| fisher.apply(v),
+            |v, out| fisher.apply_into(v, out),
             &g,
             config.cg_max_steps,
             config.cg_residual_tol,
         );
 
         // 5. Scale to the trust region: β = √(2δ / sᵀ(F + cI)s) (Appendix C).
-        let shs = dot(&s, &fisher.apply(&s));
+        let mut fs = vec![0.0; s.len()];
+        fisher.apply_into(&s, &mut fs);
+        let shs = dot(&s, &fs);
         let beta = if shs > 0.0 && shs.is_finite() {
             (2.0 * config.target_kl / shs).sqrt()
         } else {
             0.0
         };
 
-        // 6. Backtracking line search under the KL bound.
+        // 6. Backtracking line search under the KL bound (the chunks' forward
+        //    buffers are reused for the candidates: θ_old's outputs are in `old_mu`).
         let surrogate_old = mean(&adv);
         let ls = line_search(
             config,
             LineSearchInputs {
                 net: &pi,
-                inputs: &data.inputs,
+                chunks: &mut chunks,
                 actions: &data.actions,
                 adv: &adv,
-                old_mu: old.output(),
+                old_mu: &old_mu,
                 old_log_prob: &old_log_prob,
                 surrogate_old,
             },
@@ -689,17 +708,20 @@ fn normalize(adv: &mut [f64], eps: f64) {
 }
 
 /// `g = ∇_θ mean(A · log π_θ(a|s))` at θ_old, which equals the surrogate's
-/// gradient there (TRPO eq. 14); θ = (mean parameters, log σ).
+/// gradient there (TRPO eq. 14); θ = (mean parameters, log σ). `chunks` hold
+/// the forward pass at θ_old, whose output is `mu`.
 fn policy_gradient(
     net: &Net,
     params: &[f64],
-    fwd: &Forward,
+    chunks: &mut Chunks,
+    mu: &DMatrix<f64>,
     actions: &DMatrix<f64>,
     log_std: &[f64],
     adv: &[f64],
 ) -> Vec<f64> {
-    let (d_mu, d_ls) = gaussian::weighted_log_prob_grad(fwd.output(), actions, log_std, adv);
-    let mut g = net.backward(params, fwd, &d_mu);
+    let (d_mu, d_ls) = gaussian::weighted_log_prob_grad(mu, actions, log_std, adv);
+    let mut g = vec![0.0; net.n_params()];
+    chunks.backward_sum(net, params, &d_mu, &mut g);
     g.extend(d_ls);
     g
 }
@@ -709,36 +731,75 @@ fn policy_gradient(
 /// mean KL at θ_old is the Fisher matrix
 /// `F = [ (1/n) Jᵀ diag(1/σ²) J , 0 ; 0 , 2I ]`, with `J` the Jacobian of the
 /// means over the batch (mean-parameter block) and `2I` the log-σ block.
-/// One forward-mode pass gives `J v`, one backward pass `Jᵀ(·)`.
+/// One forward-mode pass gives `J v`, one backward pass `Jᵀ(·)`, both per
+/// chunk of the batch (in parallel, summed in chunk order) on the chunks'
+/// forward pass at θ_old, into buffers reused by every product.
 struct Fisher<'a> {
     net: &'a Net,
     params: &'a [f64],
-    fwd: &'a Forward,
-    log_std: &'a [f64],
+    chunks: &'a mut Chunks,
+    /// `1 / (n σ_j²)` per action.
+    scale: Vec<f64>,
     damping: f64,
 }
 
-impl Fisher<'_> {
-    fn apply(&self, v: &[f64]) -> Vec<f64> {
-        let (v_mu, v_ls) = v.split_at(self.net.n_params());
-        let mut jv = self.net.jvp(self.params, self.fwd, v_mu);
-        let n = jv.nrows() as f64;
-        for (mut col, ls) in jv.column_iter_mut().zip(self.log_std) {
-            col *= (-2.0 * ls).exp() / n;
+impl<'a> Fisher<'a> {
+    /// The product at θ_old = (`params`, `log_std`); `chunks` hold the forward pass at θ_old.
+    fn new(
+        net: &'a Net,
+        params: &'a [f64],
+        chunks: &'a mut Chunks,
+        log_std: &[f64],
+        damping: f64,
+    ) -> Self {
+        let n = chunks.rows() as f64;
+        let scale = log_std.iter().map(|ls| (-2.0 * ls).exp() / n).collect();
+        Self {
+            net,
+            params,
+            chunks,
+            scale,
+            damping,
         }
-        let mut out = self.net.backward(self.params, self.fwd, &jv);
-        out.extend(v_ls.iter().map(|x| 2.0 * x));
+    }
+
+    /// `out = (F + cI) v`.
+    fn apply_into(&mut self, v: &[f64], out: &mut [f64]) {
+        let (net, params, scale) = (self.net, self.params, &self.scale);
+        let (v_mu, v_ls) = v.split_at(net.n_params());
+        self.chunks.parts.par_iter_mut().for_each(|p| {
+            let n = p.rows();
+            net.jvp_into(params, &p.fwd, v_mu, &mut p.scratch);
+            for (mut col, s) in p.scratch.out_mut(net, n).column_iter_mut().zip(scale) {
+                col *= *s;
+            }
+            p.grad.resize(net.n_params(), 0.0);
+            net.backward_into(params, &p.fwd, &mut p.scratch, &mut p.grad);
+        });
+        let (out_mu, out_ls) = out.split_at_mut(net.n_params());
+        self.chunks.sum_grads(out_mu);
+        for (o, x) in out_ls.iter_mut().zip(v_ls) {
+            *o = 2.0 * x;
+        }
         for (o, x) in out.iter_mut().zip(v) {
             *o += self.damping * x;
         }
+    }
+
+    /// `(F + cI) v`, allocating.
+    #[cfg(test)]
+    fn apply(&mut self, v: &[f64]) -> Vec<f64> {
+        let mut out = vec![0.0; v.len()];
+        self.apply_into(v, &mut out);
         out
     }
 }
 
 /// Conjugate gradient for `A x = b` from `x = 0` (Appendix C; baselines'
 /// `cg`): at most `max_steps` iterations, stopping once `rᵀr < tol`.
+/// `a(v, out)` writes `A v` into `out`.
 fn conjugate_gradient(
-    a: impl Fn(&[f64]) -> Vec<f64>,
+    mut a: impl FnMut(&[f64], &mut [f64]),
     b: &[f64],
     max_steps: usize,
     tol: f64,
@@ -746,12 +807,13 @@ fn conjugate_gradient(
     let mut x = vec![0.0; b.len()];
     let mut r = b.to_vec();
     let mut p = b.to_vec();
+    let mut ap = vec![0.0; b.len()];
     let mut rr = dot(&r, &r);
     for _ in 0..max_steps {
         if rr < tol {
             break;
         }
-        let ap = a(&p);
+        a(&p, &mut ap);
         let pap = dot(&p, &ap);
         if pap <= 0.0 || !pap.is_finite() {
             break; // A is positive definite in exact arithmetic; stop on round-off trouble.
@@ -774,7 +836,8 @@ fn conjugate_gradient(
 /// What the line search evaluates candidates on.
 struct LineSearchInputs<'a> {
     net: &'a Net,
-    inputs: &'a DMatrix<f64>,
+    /// The batch's inputs; their forward buffers are overwritten by each candidate.
+    chunks: &'a mut Chunks,
     actions: &'a DMatrix<f64>,
     adv: &'a [f64],
     old_mu: &'a DMatrix<f64>,
@@ -796,21 +859,20 @@ fn line_search(
     let (old_params, old_log_std) = (st.params.clone(), st.log_std.clone());
     let mut coef = beta;
     let mut steps = 0;
+    let mut mu = DMatrix::zeros(0, 0);
+    let (mut params, mut log_std) = (old_params.clone(), old_log_std.clone());
     if beta > 0.0 {
         for k in 0..config.line_search_max_iter {
             steps = k;
-            let params: Vec<f64> = old_params
-                .iter()
-                .zip(&s[..n_mu])
-                .map(|(p, d)| p + coef * d)
-                .collect();
-            let log_std: Vec<f64> = old_log_std
-                .iter()
-                .zip(&s[n_mu..])
-                .map(|(p, d)| p + coef * d)
-                .collect();
-            let mu = x.net.forward(&params, x.inputs);
-            let lp = gaussian::log_prob(mu.output(), x.actions, &log_std);
+            for ((p, o), d) in params.iter_mut().zip(&old_params).zip(&s[..n_mu]) {
+                *p = o + coef * d;
+            }
+            for ((p, o), d) in log_std.iter_mut().zip(&old_log_std).zip(&s[n_mu..]) {
+                *p = o + coef * d;
+            }
+            x.chunks.forward(x.net, &params);
+            x.chunks.output_into(&mut mu);
+            let lp = gaussian::log_prob(&mu, x.actions, &log_std);
             let surrogate = lp
                 .iter()
                 .zip(x.old_log_prob)
@@ -818,7 +880,7 @@ fn line_search(
                 .map(|((l, lo), a)| (l - lo).exp() * a)
                 .sum::<f64>()
                 / x.adv.len() as f64;
-            let kl = gaussian::mean_kl(mu.output(), &log_std, x.old_mu, &old_log_std);
+            let kl = gaussian::mean_kl(&mu, &log_std, x.old_mu, &old_log_std);
             let improvement = surrogate - x.surrogate_old;
             if kl.is_finite()
                 && improvement.is_finite()
@@ -846,7 +908,8 @@ fn line_search(
 }
 
 /// `n_critic_updates` epochs of Adam over shuffled minibatches, loss
-/// `mean((V(s) − R)²)`; returns the mean minibatch loss.
+/// `mean((V(s) − R)²)`; returns the mean minibatch loss. Each minibatch is
+/// gathered into chunks of [`CRITIC_CHUNK_ROWS`] rows (buffers reused).
 fn fit_value(
     config: &TrpoConfig,
     vf: &Net,
@@ -858,12 +921,16 @@ fn fit_value(
     let n = returns.len();
     let mut order: Vec<usize> = (0..n).collect();
     let (mut total, mut count) = (0.0, 0usize);
+    let mut chunks = Chunks::default();
+    let mut grad = vec![0.0; vf.n_params()];
+    let mut target = Vec::with_capacity(config.batch_size);
     for _ in 0..config.n_critic_updates {
         order.shuffle(rng);
         for idx in order.chunks(config.batch_size) {
-            let x = DMatrix::from_fn(idx.len(), inputs.ncols(), |r, c| inputs[(idx[r], c)]);
-            let target: Vec<f64> = idx.iter().map(|&i| returns[i]).collect();
-            let (loss, grad) = value_loss_grad(vf, &st.value_params, &x, &target);
+            chunks.gather(inputs, idx, CRITIC_CHUNK_ROWS);
+            target.clear();
+            target.extend(idx.iter().map(|&i| returns[i]));
+            let loss = minibatch_loss_grad(vf, &st.value_params, &mut chunks, &target, &mut grad);
             st.adam.step(&mut st.value_params, &grad, config);
             total += loss;
             count += 1;
@@ -872,19 +939,56 @@ fn fit_value(
     total / count.max(1) as f64
 }
 
-/// `mean((V(x) − target)²)` and its gradient with respect to the value parameters.
-fn value_loss_grad(vf: &Net, params: &[f64], x: &DMatrix<f64>, target: &[f64]) -> (f64, Vec<f64>) {
-    let fwd = vf.forward(params, x);
+/// `mean((V(x) − target)²)` over the minibatch in `chunks` (its inputs
+/// gathered) and its gradient with respect to the value parameters, into `grad`.
+fn minibatch_loss_grad(
+    vf: &Net,
+    params: &[f64],
+    chunks: &mut Chunks,
+    target: &[f64],
+    grad: &mut [f64],
+) -> f64 {
     let b = target.len() as f64;
-    let mut d_out = fwd.output().clone();
-    let mut loss = 0.0;
-    for (d, t) in d_out.iter_mut().zip(target) {
-        let e = *d - t;
-        loss += e * e / b;
-        *d = 2.0 * e / b;
-    }
-    (loss, vf.backward(params, &fwd, &d_out))
+    chunks.parts.par_iter_mut().for_each(|p| {
+        vf.forward_into(params, &mut p.fwd);
+        let n = p.rows();
+        let t = &target[p.start..p.start + n];
+        let d_out = p.scratch.out_mut(vf, n);
+        let mut loss = 0.0;
+        for ((d, v), t) in d_out.iter_mut().zip(p.fwd.output().iter()).zip(t) {
+            let e = v - t;
+            loss += e * e / b;
+            *d = 2.0 * e / b;
+        }
+        p.loss = loss;
+        p.grad.resize(vf.n_params(), 0.0);
+        vf.backward_into(params, &p.fwd, &mut p.scratch, &mut p.grad);
+    });
+    chunks.sum_grads(grad);
+    chunks.parts.iter().map(|p| p.loss).sum()
 }
+
+/// [`minibatch_loss_grad`] on the rows of `x`, gathered in chunks of 4 rows
+/// so that several chunks are summed, allocating (for the gradient checks).
+#[cfg(test)]
+fn value_loss_grad(vf: &Net, params: &[f64], x: &DMatrix<f64>, target: &[f64]) -> (f64, Vec<f64>) {
+    let mut chunks = Chunks::default();
+    let idx: Vec<usize> = (0..x.nrows()).collect();
+    chunks.gather(x, &idx, 4);
+    let mut grad = vec![0.0; vf.n_params()];
+    let loss = minibatch_loss_grad(vf, params, &mut chunks, target, &mut grad);
+    (loss, grad)
+}
+
+/// Rows per chunk of the batch in the policy passes (value estimates, policy
+/// gradient, Fisher-vector products, line search): fixed, so that the sums,
+/// and so the results, do not depend on the thread count; 256 rows keep each
+/// gemm call efficient and give a 2,048-step batch 8 chunks to share.
+const CHUNK_ROWS: usize = 256;
+
+/// Rows per chunk of a critic minibatch: the default minibatch of 128 makes
+/// two chunks, one per core of a small machine (fixed for the same reason).
+const CRITIC_CHUNK_ROWS: usize = 64;
 
 fn column(m: &DMatrix<f64>) -> Vec<f64> {
     m.column(0).iter().copied().collect()

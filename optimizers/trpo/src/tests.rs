@@ -92,17 +92,17 @@ impl Case {
         g.extend(d_ls);
         g
     }
+    /// The batch in chunks of 4 rows (9 rows: 3 chunks, the last short), so
+    /// that the checks go through the chunked sums the update uses.
+    fn chunks(&self, params: &[f64]) -> Chunks {
+        let mut c = Chunks::split(&self.x, 4);
+        c.forward(&self.net, params);
+        c
+    }
     fn fisher_apply(&self, v: &[f64], damping: f64) -> Vec<f64> {
         let (p, ls) = self.split(&self.theta);
-        let fwd = self.net.forward(p, &self.x);
-        Fisher {
-            net: &self.net,
-            params: p,
-            fwd: &fwd,
-            log_std: ls,
-            damping,
-        }
-        .apply(v)
+        let mut chunks = self.chunks(p);
+        Fisher::new(&self.net, p, &mut chunks, ls, damping).apply(v)
     }
 }
 
@@ -113,8 +113,10 @@ fn log_likelihood_gradient_matches_finite_differences() {
     for (k, hidden) in ARCHS.iter().enumerate() {
         let c = case(hidden, k as u64);
         let (p, ls) = c.split(&c.theta);
-        let fwd = c.net.forward(p, &c.x);
-        let analytic = policy_gradient(&c.net, p, &fwd, &c.actions, ls, &c.w);
+        let mut chunks = c.chunks(p);
+        let mu = chunks.output();
+        assert_eq!(mu, c.net.forward(p, &c.x).output().clone());
+        let analytic = policy_gradient(&c.net, p, &mut chunks, &mu, &c.actions, ls, &c.w);
         let fd = fd_grad(|t| c.weighted_log_lik(t), &c.theta, 1e-5);
         let e = rel_err(&analytic, &fd);
         eprintln!("log-lik grad {hidden:?}: rel err {e:.2e}");
@@ -251,14 +253,13 @@ fn conjugate_gradient_solves_spd_system() {
     let b = DMatrix::from_vec(6, 6, normals(36, 1.0, &mut rng));
     let a = &b * b.transpose() + DMatrix::<f64>::identity(6, 6) * 0.5;
     let rhs = normals(6, 1.0, &mut rng);
-    let apply = |v: &[f64]| -> Vec<f64> {
-        (&a * nalgebra::DVector::from_column_slice(v))
-            .iter()
-            .copied()
-            .collect()
+    let apply = |v: &[f64], out: &mut [f64]| {
+        out.copy_from_slice((&a * nalgebra::DVector::from_column_slice(v)).as_slice());
     };
     let x = conjugate_gradient(apply, &rhs, 50, 1e-20);
-    assert!(rel_err(&apply(&x), &rhs) < 1e-9);
+    let mut ax = vec![0.0; 6];
+    apply(&x, &mut ax);
+    assert!(rel_err(&ax, &rhs) < 1e-9);
 }
 
 #[test]

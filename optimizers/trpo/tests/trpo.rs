@@ -301,10 +301,11 @@ impl TrajectorySource for Synthetic {
     }
 }
 
-/// CPU time of this thread (Linux `/proc`, 10 ms ticks; NaN elsewhere): the
-/// machine may be shared, so wall time alone overstates the cost.
-fn thread_cpu_seconds() -> f64 {
-    let Ok(stat) = std::fs::read_to_string("/proc/thread-self/stat") else {
+/// CPU time of this process, every thread (Linux `/proc`, 10 ms ticks; NaN
+/// elsewhere): the machine may be shared, so wall time alone overstates the
+/// cost; the update runs on the rayon pool, so the caller's thread alone understates it.
+fn process_cpu_seconds() -> f64 {
+    let Ok(stat) = std::fs::read_to_string("/proc/self/stat") else {
         return f64::NAN;
     };
     // Fields after the `(comm)`: utime and stime are the 12th and 13th.
@@ -354,18 +355,19 @@ fn bench_iteration_2048_steps_17_64_64_6() {
     };
     let mut trpo = Trpo::new(TrpoConfig::default(), 9).unwrap();
     trpo.step(&mut source).unwrap(); // warm-up
-    let n = 10;
-    let (t, cpu) = (std::time::Instant::now(), thread_cpu_seconds());
+    let n = 20;
+    let (t, cpu) = (std::time::Instant::now(), process_cpu_seconds());
     for _ in 0..n {
         trpo.step(&mut source).unwrap();
     }
     let per = t.elapsed().as_secs_f64() / n as f64;
-    let per_cpu = (thread_cpu_seconds() - cpu) / n as f64;
+    let per_cpu = (process_cpu_seconds() - cpu) / n as f64;
     eprintln!(
         "TRPO update, 2048 steps, 17→64→64→6 (+ value 17→64→64→1, 15 CG, 10 critic epochs): \
-         {:.1} ms/iteration wall, {:.1} ms CPU (one thread); {:.1} s CPU per 1M steps",
+         {:.1} ms/iteration wall, {:.1} ms CPU (all threads, {} rayon threads); {:.1} s CPU per 1M steps",
         per * 1e3,
         per_cpu * 1e3,
+        rayon::current_num_threads(),
         per_cpu * 1e6 / 2048.0
     );
 
