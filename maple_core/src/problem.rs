@@ -10,6 +10,12 @@
 //! Seeds: the `k`-th call to `evaluate` uses episode seeds derived from
 //! `(seed, "evaluate", k)` and the same seeds for every candidate of the batch
 //! (common random numbers), so candidates are compared on equal terms.
+//!
+//! Trajectory batches (TRPO): rounds of `m · ⌈n_envs / m⌉` whole Gaussian
+//! episodes (every task alike) run in parallel until the batch holds at least
+//! the asked number of steps, episode seeds derived from
+//! `(seed, "sample", k)` then `("episode", index)`. With `n_envs` parallel
+//! slots a single-task batch no longer runs its episodes one after another.
 
 use crate::policy::{ObsNormalizer, Policy, RunningStats};
 use crate::rollout::{Actions, Batch, Episode, EpisodeOutcome, EpisodeSpec, TaskSet, run_episode};
@@ -21,6 +27,7 @@ use std::sync::Arc;
 
 /// Settings of a policy-search problem.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default)]
 pub struct PolicyProblemConfig {
     /// Episodes per task per candidate evaluation (default 1).
     pub episodes_per_task: usize,
@@ -28,7 +35,17 @@ pub struct PolicyProblemConfig {
     pub param_bound: f64,
     /// Running observation normalisation, ARS-style (default on).
     pub normalize_obs: bool,
+    /// Gaussian episodes run side by side in each round of a trajectory batch
+    /// (TRPO), as sb3's `n_envs`: each round runs ⌈n_envs / m⌉ episodes of
+    /// every one of the m tasks, in parallel. Default 2, rl-zoo's `n_envs`
+    /// for TRPO on MuJoCo (sb3's own default is 1). At most
+    /// [`MAX_PARALLEL_EPISODES`]. The batch depends on this setting and the
+    /// seed, never on the thread count.
+    pub n_envs: usize,
 }
+
+/// Upper limit of [`PolicyProblemConfig::n_envs`] (every episode of a round is held in memory).
+pub const MAX_PARALLEL_EPISODES: usize = 1024;
 
 impl Default for PolicyProblemConfig {
     fn default() -> Self {
@@ -36,6 +53,7 @@ impl Default for PolicyProblemConfig {
             episodes_per_task: 1,
             param_bound: 1.0,
             normalize_obs: true,
+            n_envs: 2,
         }
     }
 }
@@ -246,23 +264,34 @@ impl TrajectorySource for PolicyProblem {
         self.policy
             .check_params(params)
             .map_err(|e| SearchError::Other(e.to_string()))?;
+        let n_envs = self.config.n_envs;
+        if !(1..=MAX_PARALLEL_EPISODES).contains(&n_envs) {
+            return Err(SearchError::Other(format!(
+                "problem.n_envs must be between 1 and {MAX_PARALLEL_EPISODES}, got {n_envs}"
+            )));
+        }
         let call_seed = self.next_call_seed("sample");
         let m = self.tasks.len();
+        // r episodes of every task per round: m·r ≥ n_envs run side by side.
+        let r = n_envs.div_ceil(m.max(1));
+        let per_round = m * r;
         let mut batch = Batch {
             input_dim: self.policy.input_dim(),
             act_dim: self.policy.act_dim,
             episodes: Vec::new(),
         };
         let mut round = 0u64;
-        // One episode per task per round, in parallel, until enough steps.
+        // Rounds of m·r episodes in parallel until enough steps. Episode k of
+        // round t is task ⌊k / r⌋ with seed index t·m·r + k (for r = 1 the rule
+        // of one episode per task per round).
         while batch.steps() < min_steps.max(1) {
             let outs = self.run_many(
-                m,
-                |j| {
+                per_round,
+                |k| {
                     (
-                        j,
+                        k / r,
                         params,
-                        seed::derive(call_seed, "episode", round * m as u64 + j as u64),
+                        seed::derive(call_seed, "episode", round * per_round as u64 + k as u64),
                     )
                 },
                 Actions::Gaussian { log_std },

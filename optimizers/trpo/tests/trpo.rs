@@ -194,6 +194,57 @@ fn identical_with_one_and_two_threads() {
     assert_eq!(a.1, b.1);
 }
 
+/// One task, `n_envs` parallel episode slots.
+fn single_task_problem(n_envs: usize) -> PolicyProblem {
+    let factory = Arc::new(PointFactory::new(1, 1, 20));
+    let tasks = vec![Task {
+        params: vec![0.4],
+        feature: vec![],
+    }];
+    let policy = Policy::new(PolicyArch::Linear, 1, 0, 1);
+    let config = PolicyProblemConfig {
+        n_envs,
+        ..PolicyProblemConfig::default()
+    };
+    PolicyProblem::new(
+        Arc::new(TaskSet::new(factory, tasks)),
+        policy,
+        vec![0.1, 0.0],
+        config,
+        11,
+    )
+}
+
+#[test]
+fn single_task_batch_runs_n_envs_episodes_per_round_on_any_thread_count() {
+    let sample = |threads: usize, n_envs: usize| {
+        rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()
+            .unwrap()
+            .install(|| {
+                let mut p = single_task_problem(n_envs);
+                p.sample(&[0.1, 0.0], &[0.0], 50)
+            })
+    };
+    // 20-step episodes, 50 steps asked: rounds of 2 give 2 rounds (80 steps);
+    // rounds of 1 stop after 3 episodes; rounds of 3 after one round.
+    let two = sample(1, 2).unwrap();
+    assert_eq!(two.episodes.len(), 4);
+    assert_eq!(two, sample(2, 2).unwrap(), "same batch on 1 and 2 threads");
+    // Episode seeds follow the episode's index, so the slots only group episodes.
+    let one = sample(2, 1).unwrap();
+    assert_eq!(one.episodes.len(), 3);
+    assert_eq!(one.episodes[..], two.episodes[..3]);
+    assert_eq!(sample(2, 3).unwrap(), one);
+    assert_ne!(
+        two.episodes[0], two.episodes[1],
+        "slots have their own seeds"
+    );
+    let err = sample(1, 0).unwrap_err().to_string();
+    assert!(err.contains("n_envs"), "{err}");
+}
+
 #[test]
 fn resumed_run_continues_exactly() {
     let (full, full_trpo) = run(6, 4);
