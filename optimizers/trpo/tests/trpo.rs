@@ -194,6 +194,57 @@ fn identical_with_one_and_two_threads() {
     assert_eq!(a.1, b.1);
 }
 
+/// One task, `n_envs` parallel episode slots.
+fn single_task_problem(n_envs: usize) -> PolicyProblem {
+    let factory = Arc::new(PointFactory::new(1, 1, 20));
+    let tasks = vec![Task {
+        params: vec![0.4],
+        feature: vec![],
+    }];
+    let policy = Policy::new(PolicyArch::Linear, 1, 0, 1);
+    let config = PolicyProblemConfig {
+        n_envs,
+        ..PolicyProblemConfig::default()
+    };
+    PolicyProblem::new(
+        Arc::new(TaskSet::new(factory, tasks)),
+        policy,
+        vec![0.1, 0.0],
+        config,
+        11,
+    )
+}
+
+#[test]
+fn single_task_batch_runs_n_envs_episodes_per_round_on_any_thread_count() {
+    let sample = |threads: usize, n_envs: usize| {
+        rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()
+            .unwrap()
+            .install(|| {
+                let mut p = single_task_problem(n_envs);
+                p.sample(&[0.1, 0.0], &[0.0], 50)
+            })
+    };
+    // 20-step episodes, 50 steps asked: rounds of 2 give 2 rounds (80 steps);
+    // rounds of 1 stop after 3 episodes; rounds of 3 after one round.
+    let two = sample(1, 2).unwrap();
+    assert_eq!(two.episodes.len(), 4);
+    assert_eq!(two, sample(2, 2).unwrap(), "same batch on 1 and 2 threads");
+    // Episode seeds follow the episode's index, so the slots only group episodes.
+    let one = sample(2, 1).unwrap();
+    assert_eq!(one.episodes.len(), 3);
+    assert_eq!(one.episodes[..], two.episodes[..3]);
+    assert_eq!(sample(2, 3).unwrap(), one);
+    assert_ne!(
+        two.episodes[0], two.episodes[1],
+        "slots have their own seeds"
+    );
+    let err = sample(1, 0).unwrap_err().to_string();
+    assert!(err.contains("n_envs"), "{err}");
+}
+
 #[test]
 fn resumed_run_continues_exactly() {
     let (full, full_trpo) = run(6, 4);
@@ -299,10 +350,11 @@ impl TrajectorySource for Synthetic {
     }
 }
 
-/// CPU time of this thread (Linux `/proc`, 10 ms ticks; NaN elsewhere): the
-/// machine may be shared, so wall time alone overstates the cost.
-fn thread_cpu_seconds() -> f64 {
-    let Ok(stat) = std::fs::read_to_string("/proc/thread-self/stat") else {
+/// CPU time of this process, every thread (Linux `/proc`, 10 ms ticks; NaN
+/// elsewhere): the machine may be shared, so wall time alone overstates the
+/// cost; the update runs on the rayon pool, so the caller's thread alone understates it.
+fn process_cpu_seconds() -> f64 {
+    let Ok(stat) = std::fs::read_to_string("/proc/self/stat") else {
         return f64::NAN;
     };
     // Fields after the `(comm)`: utime and stime are the 12th and 13th.
@@ -353,18 +405,19 @@ fn bench_iteration_2048_steps_17_64_64_6() {
     let mut trpo = Trpo::new(TrpoConfig::default(), 9).unwrap();
     trpo.initialize(&policy).unwrap();
     trpo.step(&mut source).unwrap(); // warm-up
-    let n = 10;
-    let (t, cpu) = (std::time::Instant::now(), thread_cpu_seconds());
+    let n = 20;
+    let (t, cpu) = (std::time::Instant::now(), process_cpu_seconds());
     for _ in 0..n {
         trpo.step(&mut source).unwrap();
     }
     let per = t.elapsed().as_secs_f64() / n as f64;
-    let per_cpu = (thread_cpu_seconds() - cpu) / n as f64;
+    let per_cpu = (process_cpu_seconds() - cpu) / n as f64;
     eprintln!(
         "TRPO update, 2048 steps, 17→64→64→6 (+ value 17→64→64→1, 15 CG, 10 critic epochs): \
-         {:.1} ms/iteration wall, {:.1} ms CPU (one thread); {:.1} s CPU per 1M steps",
+         {:.1} ms/iteration wall, {:.1} ms CPU (all threads, {} rayon threads); {:.1} s CPU per 1M steps",
         per * 1e3,
         per_cpu * 1e3,
+        rayon::current_num_threads(),
         per_cpu * 1e6 / 2048.0
     );
 
