@@ -47,8 +47,9 @@ pub enum Method {
     NogroupingR,
     /// One recurrent policy over all training tasks (RL²-style).
     Lstm,
-    /// A fresh, untrained policy.
-    None,
+    /// A fresh, untrained policy (named `none` on the command line and in files).
+    #[serde(rename = "none")]
+    Untrained,
 }
 
 impl Method {
@@ -60,7 +61,7 @@ impl Method {
         (Method::NogroupingP, "nogrouping-p"),
         (Method::NogroupingR, "nogrouping-r"),
         (Method::Lstm, "lstm"),
-        (Method::None, "none"),
+        (Method::Untrained, "none"),
     ];
 
     /// Parse a command-line name.
@@ -636,7 +637,7 @@ impl<'a> Trainer<'a> {
                     curve_parts.push(("lstm".into(), m));
                     runs.insert("lstm".into(), run);
                 }
-                Method::None => {
+                Method::Untrained => {
                     let policy = self.policy(cfg.policy.clone(), 0);
                     let params = policy.init_params(&mut seed::rng(cfg.seed, "none", 0));
                     policies.push(TrainedPolicy {
@@ -660,7 +661,7 @@ impl<'a> Trainer<'a> {
         for (p_idx, policy) in policies.iter().enumerate() {
             let members: Vec<usize> = match cfg.method {
                 Method::Single => vec![p_idx],
-                Method::Lstm | Method::None => (0..m).collect(),
+                Method::Lstm | Method::Untrained => (0..m).collect(),
                 _ => (0..m).filter(|&i| groups[i] == p_idx).collect(),
             };
             let params: Vec<Vec<f64>> = members.iter().map(|&i| train[i].clone()).collect();
