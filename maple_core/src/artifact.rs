@@ -87,12 +87,7 @@ struct Header {
 
 /// FNV-1a 64, as hex: cheap, stable, enough to catch corruption (not tampering).
 pub fn checksum(bytes: &[u8]) -> String {
-    let mut h: u64 = 0xcbf2_9ce4_8422_2325;
-    for b in bytes {
-        h ^= u64::from(*b);
-        h = h.wrapping_mul(0x0000_0100_0000_01B3);
-    }
-    format!("{h:016x}")
+    format!("{:016x}", crate::seed::fnv1a(bytes))
 }
 
 /// Write `bytes` to `path` atomically: a temporary file in the same folder,

@@ -13,6 +13,9 @@
 use std::ffi::c_char;
 
 pub mod export;
+pub mod rng;
+
+pub use rng::SplitMix64;
 
 /// ABI major version: the host refuses a plugin whose major differs.
 pub const ABI_MAJOR: u32 = 1;

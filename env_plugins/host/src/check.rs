@@ -120,17 +120,6 @@ fn defaults(spec: &EnvSpec) -> Vec<f64> {
     spec.task_params.iter().map(|p| p.default_value).collect()
 }
 
-/// SplitMix64 for test actions: the checker stays free of a rand dependency.
-struct Mix(u64);
-impl Mix {
-    fn next_f64(&mut self) -> f64 {
-        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
-        let mut z = self.0;
-        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-        ((z ^ (z >> 31)) >> 11) as f64 / (1u64 << 53) as f64
-    }
-}
 
 /// One episode as recorded by the checker.
 #[derive(Debug, PartialEq)]
@@ -208,7 +197,8 @@ impl Checker<'_> {
 
     /// Pseudo-random actions inside the bounds, determined by `seed`.
     fn random_actions(&self, seed: u64) -> impl FnMut(u32, &mut [f64]) + '_ {
-        let mut mix = Mix(seed ^ 0xC0FF_EE00_D15E_A5E5);
+        // The plugins' SplitMix64: the checker stays free of a rand dependency.
+        let mut mix = maple_env_abi::SplitMix64::new(seed ^ 0xC0FF_EE00_D15E_A5E5);
         move |_, a: &mut [f64]| {
             for (i, v) in a.iter_mut().enumerate() {
                 let (lo, hi) = (self.spec.act_low[i], self.spec.act_high[i]);
