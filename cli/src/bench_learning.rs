@@ -2,7 +2,8 @@
 //! one env, several seeds each, on the env's default task, with one combined
 //! CSV, an SVG (episodes on the x axis) and a table of final returns.
 
-use crate::config::RunConfig;
+use crate::config::{MethodName, PolicyName, RunConfig};
+use crate::optimizers::OptimizerName;
 use crate::plots::{self, Series};
 use crate::plugins::PluginArgs;
 use anyhow::Context;
@@ -12,26 +13,34 @@ use std::fmt::Write as _;
 use std::path::PathBuf;
 use std::process::ExitCode;
 
+/// Single-task learning curves: one run folder per optimizer and seed, plus a
+/// combined CSV, an SVG and a table of final returns.
 #[derive(clap::Args)]
 pub struct BenchLearningArgs {
     /// Env id (its default task is used: every task parameter at its default).
     #[arg(long)]
     env: String,
     /// Comma-separated optimizers.
-    #[arg(long, default_value = "cmaes,racos,trpo")]
-    optimizers: String,
+    #[arg(
+        long,
+        value_enum,
+        value_delimiter = ',',
+        default_value = "cmaes,racos,trpo"
+    )]
+    optimizers: Vec<OptimizerName>,
     /// Comma-separated seeds.
-    #[arg(long, default_value = "1,2,3")]
-    seeds: String,
+    #[arg(long, value_delimiter = ',', default_value = "1,2,3")]
+    seeds: Vec<u64>,
     /// Env-step budget of each run.
     #[arg(long, default_value_t = 200_000)]
     env_steps: u64,
-    /// Policy for the derivative-free optimizers (TRPO uses --trpo-policy).
-    #[arg(long, default_value = "linear")]
-    policy: String,
+    /// Policy for the derivative-free optimizers (TRPO uses --trpo-policy):
+    /// linear or mlp:H1,H2,...
+    #[arg(long, value_name = "linear|mlp:H1,H2,...", default_value = "linear")]
+    policy: PolicyName,
     /// Policy for TRPO (the paper's and sb3's 64×64 tanh MLP).
-    #[arg(long, default_value = "mlp:64,64")]
-    trpo_policy: String,
+    #[arg(long, value_name = "linear|mlp:H1,H2,...", default_value = "mlp:64,64")]
+    trpo_policy: PolicyName,
     /// Episodes of the final deterministic evaluation.
     #[arg(long, default_value_t = 5)]
     eval_episodes: usize,
@@ -41,9 +50,10 @@ pub struct BenchLearningArgs {
     /// Output folder (one run folder per optimizer and seed, plus the combined files).
     #[arg(long)]
     out: PathBuf,
-    /// TOML with optimizer settings (`[cmaes]`, `[racos]`, `[trpo]` tables).
+    /// TOML with optimizer settings (`[cmaes]`, `[racos]`, `[trpo]` tables) [default: none].
     #[arg(long)]
     config: Option<PathBuf>,
+    /// Print the report as JSON instead of the table.
     #[arg(long)]
     json: bool,
     #[command(flatten)]
@@ -56,11 +66,7 @@ pub fn run(a: BenchLearningArgs) -> anyhow::Result<ExitCode> {
         Some(p) => RunConfig::load_toml(p)?,
         None => RunConfig::default(),
     };
-    let seeds: Vec<u64> = a
-        .seeds
-        .split(',')
-        .map(|s| s.trim().parse().with_context(|| format!("bad seed `{s}`")))
-        .collect::<anyhow::Result<_>>()?;
+    let seeds = &a.seeds;
     std::fs::create_dir_all(&a.out)
         .with_context(|| format!("cannot create {}", a.out.display()))?;
     let pool = rayon::ThreadPoolBuilder::new()
@@ -71,13 +77,13 @@ pub fn run(a: BenchLearningArgs) -> anyhow::Result<ExitCode> {
         String::from("optimizer,seed,iteration,episodes,env_steps,train_return,wall_time\n");
     let mut series = Vec::new();
     let mut rows = Vec::new();
-    for opt in a.optimizers.split(',').map(str::trim) {
-        for &seed in &seeds {
+    for &opt in &a.optimizers {
+        for &seed in seeds {
             let cfg = RunConfig {
                 env: a.env.clone(),
-                method: "single".into(),
-                optimizer: opt.into(),
-                policy: if opt == "trpo" {
+                method: MethodName::Single,
+                optimizer: opt,
+                policy: if opt.uses_gradients() {
                     a.trpo_policy.clone()
                 } else {
                     a.policy.clone()
@@ -158,8 +164,11 @@ pub fn run(a: BenchLearningArgs) -> anyhow::Result<ExitCode> {
     let mut table = String::from(
         "| optimizer | seeds | final return (mean ± std) | env steps | wall time (s, mean) |\n| --- | ---: | ---: | ---: | ---: |\n",
     );
-    for opt in a.optimizers.split(',').map(str::trim) {
-        let r: Vec<&serde_json::Value> = rows.iter().filter(|r| r["optimizer"] == opt).collect();
+    for &opt in &a.optimizers {
+        let r: Vec<&serde_json::Value> = rows
+            .iter()
+            .filter(|r| r["optimizer"] == opt.name())
+            .collect();
         let f = |k: &str| r.iter().filter_map(|x| x[k].as_f64()).collect::<Vec<f64>>();
         let (ret, wall) = (f("final_return"), f("wall_time"));
         let m = crate::train::mean(&ret);

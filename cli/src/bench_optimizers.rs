@@ -7,33 +7,66 @@
 //! executor's bookkeeping). `scripts/bench_optimizers.py` prints the same
 //! measure for ZOOpt and pycma.
 
-use anyhow::{Context, bail};
-use maple_cmaes::{CmaEs, CmaEsConfig, CmaMode};
+use crate::optimizers::BackendConfig;
+use anyhow::bail;
+use maple_cmaes::{CmaEsConfig, CmaMode};
 use maple_core::search::functions::{FunctionProblem, TestFunction};
-use maple_core::search::{Budget, Counts, Executor, Objective, Optimizer, Problem, SearchError};
-use maple_racos::{Racos, RacosConfig, RacosMode};
+use maple_core::search::{Budget, Counts, Executor, Objective, Problem, SearchError};
+use maple_racos::{RacosConfig, RacosMode};
 use serde::Serialize;
 use std::process::ExitCode;
 use std::time::{Duration, Instant};
 
-/// The optimizer names this bench knows.
-const NAMES: &str = "cmaes, cmaes-full, sep-cmaes, racos, sracos, racos-parallel";
+/// A test function (ZOOpt's, optimum at 0.2, box [-1, 1]^D).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+enum FunctionName {
+    /// Σ(xᵢ−0.2)².
+    Sphere,
+    /// Ackley's function, shifted to 0.2.
+    Ackley,
+}
+
+impl From<FunctionName> for TestFunction {
+    fn from(f: FunctionName) -> Self {
+        match f {
+            FunctionName::Sphere => TestFunction::Sphere,
+            FunctionName::Ackley => TestFunction::Ackley,
+        }
+    }
+}
+
+/// A backend in one of the settings this bench compares (each is a backend of
+/// the optimizer table with a non-default mode).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+enum BenchOptimizer {
+    /// CMA-ES, auto mode: full covariance up to D = 100, separable above.
+    Cmaes,
+    /// CMA-ES with a full covariance at any D.
+    CmaesFull,
+    /// sep-CMA (diagonal covariance) at any D.
+    SepCmaes,
+    /// Batch RACOS (ZOOpt's `sequential=False`).
+    Racos,
+    /// SRACOS, one sample per iteration (ZOOpt's default).
+    Sracos,
+    /// SRACOS updates, 8 samples per iteration in one call (maple's policy setting).
+    RacosParallel,
+}
 
 #[derive(clap::Args)]
 pub struct BenchOptimizersArgs {
-    /// Test function: sphere or ackley (ZOOpt's, optimum at 0.2, box [-1, 1]^D).
-    #[arg(long, default_value = "sphere")]
-    function: String,
+    /// Test function.
+    #[arg(long, value_enum, default_value_t = FunctionName::Sphere)]
+    function: FunctionName,
     /// Dimension D.
     #[arg(long, default_value_t = 100)]
     dim: usize,
     /// Evaluation budget.
     #[arg(long, default_value_t = 10_000)]
     budget: u64,
-    /// cmaes (auto: full up to D = 100, separable above), cmaes-full, sep-cmaes,
-    /// racos (batch RACOS), sracos (SRACOS), racos-parallel (SRACOS updates, 8 per batch).
-    #[arg(long, default_value = "sracos")]
-    optimizer: String,
+    /// Optimizer and its setting.
+    #[arg(long, value_enum, default_value_t = BenchOptimizer::Sracos)]
+    optimizer: BenchOptimizer,
     /// Optimizer seed.
     #[arg(long, default_value_t = 0)]
     seed: u64,
@@ -81,28 +114,31 @@ impl Problem for TimedProblem {
     }
 }
 
-/// Build a benchmarked optimizer by its bench name.
-fn make(name: &str, seed: u64, budget: u64) -> anyhow::Result<Box<dyn Optimizer>> {
-    let cma = |mode| -> anyhow::Result<Box<dyn Optimizer>> {
-        Ok(Box::new(CmaEs::new(
-            CmaEsConfig::new(seed).with_mode(mode),
-        )?))
-    };
-    let racos = |mode| -> anyhow::Result<Box<dyn Optimizer>> {
-        let config = RacosConfig::new(seed)
-            .with_budget_hint(budget)
-            .with_mode(mode)?;
-        Ok(Box::new(Racos::new(config)?))
-    };
-    match name {
-        "cmaes" => cma(CmaMode::Auto),
-        "cmaes-full" => cma(CmaMode::Full),
-        "sep-cmaes" => cma(CmaMode::Separable),
-        "racos" => racos(RacosMode::Batch),
-        "sracos" => racos(RacosMode::Sequential),
-        "racos-parallel" => racos(RacosMode::Parallel { batch: 8 }),
-        other => bail!("unknown optimizer `{other}` (known: {NAMES})"),
+impl BenchOptimizer {
+    /// The backend and settings; RACOS's sets are sized for `budget` (ZOOpt's `auto_set`).
+    fn backend(self, budget: u64) -> anyhow::Result<BackendConfig> {
+        let cma = |mode| BackendConfig::Cmaes(CmaEsConfig::default().with_mode(mode));
+        let racos = |mode| -> anyhow::Result<BackendConfig> {
+            let config = RacosConfig::zoopt()
+                .with_budget_hint(budget)
+                .with_mode(mode)?;
+            Ok(BackendConfig::Racos(config))
+        };
+        match self {
+            Self::Cmaes => Ok(cma(CmaMode::Auto)),
+            Self::CmaesFull => Ok(cma(CmaMode::Full)),
+            Self::SepCmaes => Ok(cma(CmaMode::Separable)),
+            Self::Racos => racos(RacosMode::Batch),
+            Self::Sracos => racos(RacosMode::Sequential),
+            Self::RacosParallel => racos(RacosMode::Parallel { batch: 8 }),
+        }
     }
+}
+
+/// A value's name as its flag takes it.
+fn flag_name(v: impl clap::ValueEnum) -> String {
+    v.to_possible_value()
+        .map_or_else(String::new, |v| v.get_name().to_owned())
 }
 
 #[derive(Serialize)]
@@ -123,12 +159,13 @@ struct Report {
 }
 
 pub fn run(a: BenchOptimizersArgs) -> anyhow::Result<ExitCode> {
-    let function = TestFunction::from_name(&a.function)
-        .with_context(|| format!("unknown function `{}` (sphere or ackley)", a.function))?;
+    let function = TestFunction::from(a.function);
     if a.dim == 0 {
         bail!("--dim must be at least 1");
     }
-    let mut opt = make(&a.optimizer, a.seed, a.budget)?;
+    let backend = a.optimizer.backend(a.budget)?;
+    backend.check()?;
+    let mut opt = backend.make(a.seed)?;
     let mut problem = TimedProblem {
         inner: FunctionProblem::new(function, a.dim),
         in_objective: Duration::ZERO,
@@ -139,8 +176,8 @@ pub fn run(a: BenchOptimizersArgs) -> anyhow::Result<ExitCode> {
     let objective_s = problem.in_objective.as_secs_f64();
     let evaluations = result.counts.evaluations;
     let report = Report {
-        optimizer: a.optimizer.clone(),
-        function: a.function.clone(),
+        optimizer: flag_name(a.optimizer),
+        function: flag_name(a.function),
         dim: a.dim,
         budget: a.budget,
         seed: a.seed,

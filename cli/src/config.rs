@@ -1,8 +1,9 @@
 //! The run configuration: every setting of `maple train`, from TOML and flags,
 //! validated once into the typed configs of the libraries.
 
-use crate::optimizers;
+use crate::optimizers::{BackendConfig, OptimizerName};
 use anyhow::{Context, bail};
+use maple_cmaes::CmaEsConfig;
 use maple_core::ddcrp::DdCrpConfig;
 use maple_core::env::{EnvFactory, EnvSpec, TaskParamSpec};
 use maple_core::forest::ForestConfig;
@@ -11,9 +12,106 @@ use maple_core::policy::PolicyArch;
 use maple_core::problem::PolicyProblemConfig;
 use maple_core::task::TaskDistribution;
 use maple_env_host::Registry;
-use serde::{Deserialize, Serialize};
+use maple_racos::RacosConfig;
+use maple_trpo::TrpoConfig;
+use serde::{Deserialize, Deserializer, Serialize, Serializer};
 use std::path::Path;
 use std::sync::Arc;
+
+/// A method, by the name `--method` and the config files use; the CLI's face of
+/// [`maple_core::maple::Method`] (the core does not depend on clap).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
+#[serde(rename_all = "kebab-case")]
+pub enum MethodName {
+    /// MAPLE with the task parameters τ as the task feature.
+    MapleP,
+    /// MAPLE with reward vectors (returns of the prototypes) as the task feature.
+    MapleR,
+    /// One policy per training task; an unseen task gets its nearest neighbour's.
+    Single,
+    /// MAPLE-P with one group (K = 1).
+    NogroupingP,
+    /// MAPLE-R with one group (K = 1).
+    NogroupingR,
+    /// One recurrent (LSTM) policy over all training tasks, RL²-style.
+    Lstm,
+    /// A fresh, untrained policy: the floor every method must beat.
+    #[serde(rename = "none")]
+    #[value(name = "none")]
+    Untrained,
+}
+
+impl MethodName {
+    /// The name as written on the command line and in config files.
+    pub fn name(self) -> &'static str {
+        Method::from(self).name()
+    }
+}
+
+impl From<MethodName> for Method {
+    fn from(m: MethodName) -> Self {
+        match m {
+            MethodName::MapleP => Method::MapleP,
+            MethodName::MapleR => Method::MapleR,
+            MethodName::Single => Method::Single,
+            MethodName::NogroupingP => Method::NogroupingP,
+            MethodName::NogroupingR => Method::NogroupingR,
+            MethodName::Lstm => Method::Lstm,
+            MethodName::Untrained => Method::Untrained,
+        }
+    }
+}
+
+impl std::fmt::Display for MethodName {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+/// A policy network as `--policy` and the config files write it: `linear` or
+/// `mlp:H1,H2,...` (tanh hidden layers). Parsing is the whole validation, so a
+/// config that loads has a valid policy.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct PolicyName(pub PolicyArch);
+
+/// The forms `--policy` accepts, for help and error messages.
+pub const POLICY_FORMS: &str = "linear, mlp:H1,H2,... (tanh hidden sizes, e.g. mlp:64,64)";
+
+impl std::str::FromStr for PolicyName {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        PolicyArch::parse(s)
+            .map(Self)
+            .map_err(|e| format!("{e}; the forms are {POLICY_FORMS}"))
+    }
+}
+
+impl std::fmt::Display for PolicyName {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(&self.0.name())
+    }
+}
+
+impl Serialize for PolicyName {
+    fn serialize<S: Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        s.serialize_str(&self.0.name())
+    }
+}
+
+impl<'de> Deserialize<'de> for PolicyName {
+    fn deserialize<D: Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        let text = String::deserialize(d)?;
+        text.parse().map_err(serde::de::Error::custom)
+    }
+}
+
+/// A backend table that may be `null`: run folders written before the tables
+/// were typed hold `"cmaes": null` for "the defaults", and still resume.
+fn null_is_default<'de, D: Deserializer<'de>, T: Deserialize<'de> + Default>(
+    d: D,
+) -> Result<T, D::Error> {
+    Ok(Option::<T>::deserialize(d)?.unwrap_or_default())
+}
 
 /// One task parameter of a user-defined distribution (`[[task_params]]`).
 ///
@@ -35,9 +133,9 @@ pub struct TaskParamEntry {
 #[serde(deny_unknown_fields, default)]
 pub struct RunConfig {
     pub env: String,
-    pub method: String,
-    pub optimizer: String,
-    pub policy: String,
+    pub method: MethodName,
+    pub optimizer: OptimizerName,
+    pub policy: PolicyName,
     pub train_tasks: usize,
     pub depth: u64,
     pub iterations: u64,
@@ -53,12 +151,16 @@ pub struct RunConfig {
     pub ddcrp: DdCrpConfig,
     pub forest: ForestConfig,
     pub problem: PolicyProblemConfig,
-    /// Settings of the CMA-ES backend (see `maple-cmaes`).
-    pub cmaes: Option<serde_json::Value>,
-    /// Settings of the RACOS backend (see `maple-racos`).
-    pub racos: Option<serde_json::Value>,
-    /// Settings of the TRPO backend (see `maple-trpo`).
-    pub trpo: Option<serde_json::Value>,
+    /// Settings of the CMA-ES backend (`maple_cmaes::CmaEsConfig`); read only
+    /// when it is the chosen optimizer.
+    #[serde(deserialize_with = "null_is_default")]
+    pub cmaes: CmaEsConfig,
+    /// Settings of the RACOS backend (`maple_racos::RacosConfig`).
+    #[serde(deserialize_with = "null_is_default")]
+    pub racos: RacosConfig,
+    /// Settings of the TRPO backend (`maple_trpo::TrpoConfig`).
+    #[serde(deserialize_with = "null_is_default")]
+    pub trpo: TrpoConfig,
     /// A user-defined task distribution replacing the env's own.
     pub task_params: Option<Vec<TaskParamEntry>>,
 }
@@ -68,9 +170,9 @@ impl Default for RunConfig {
         let m = MapleConfig::default();
         Self {
             env: "PointGoal-v0".into(),
-            method: "maple-r".into(),
-            optimizer: "cmaes".into(),
-            policy: "linear".into(),
+            method: MethodName::MapleR,
+            optimizer: OptimizerName::Cmaes,
+            policy: PolicyName(m.policy.clone()),
             train_tasks: m.train_tasks,
             depth: m.depth,
             iterations: m.iterations,
@@ -84,9 +186,9 @@ impl Default for RunConfig {
             ddcrp: m.ddcrp,
             forest: m.forest,
             problem: m.problem,
-            cmaes: None,
-            racos: None,
-            trpo: None,
+            cmaes: CmaEsConfig::default(),
+            racos: RacosConfig::default(),
+            trpo: TrpoConfig::default(),
             task_params: None,
         }
     }
@@ -95,8 +197,8 @@ impl Default for RunConfig {
 /// The validated form of a [`RunConfig`].
 pub struct Resolved {
     pub maple: MapleConfig,
-    pub optimizer: String,
-    pub optimizer_settings: serde_json::Value,
+    /// The chosen backend with its checked settings.
+    pub backend: BackendConfig,
 }
 
 impl RunConfig {
@@ -104,7 +206,14 @@ impl RunConfig {
     pub fn load_toml(path: &Path) -> anyhow::Result<Self> {
         let text = std::fs::read_to_string(path)
             .with_context(|| format!("cannot read config {}", path.display()))?;
-        toml::from_str(&text).with_context(|| format!("config {} is malformed", path.display()))
+        toml::from_str(&text).map_err(|e| {
+            let hint = if e.message().contains("unknown field `seed`") {
+                " (an optimizer's seed derives from the run's seed: set `seed` at the top level)"
+            } else {
+                ""
+            };
+            anyhow::anyhow!("config {} is malformed{hint}: {e}", path.display())
+        })
     }
 
     /// Read a run folder's `config.json`.
@@ -116,24 +225,13 @@ impl RunConfig {
 
     /// Validate and turn into the library configs.
     pub fn resolve(&self) -> anyhow::Result<Resolved> {
-        let method = Method::from_name(&self.method).with_context(|| {
-            format!(
-                "unknown method `{}`: expected one of {}",
-                self.method,
-                Method::ALL.map(|(_, n)| n).join(", ")
-            )
-        })?;
-        let policy = PolicyArch::parse(&self.policy)?;
-        let overlay = match self.optimizer.as_str() {
-            "cmaes" => self.cmaes.as_ref(),
-            "racos" => self.racos.as_ref(),
-            "trpo" => self.trpo.as_ref(),
-            _ => None,
-        };
-        let optimizer_settings = optimizers::resolve_settings(&self.optimizer, overlay)?;
-        if self.optimizer == "trpo" && method == Method::Lstm {
+        let method = Method::from(self.method);
+        let backend = self.optimizer.select(&self.cmaes, &self.racos, &self.trpo);
+        backend.check()?;
+        if self.optimizer.uses_gradients() && method == Method::Lstm {
             bail!(
-                "the lstm baseline cannot be trained with trpo (it needs backpropagation through time, which maple-trpo does not implement); use --optimizer cmaes or racos"
+                "the lstm baseline cannot be trained with {} (it needs backpropagation through time, which maple-trpo does not implement); use --optimizer cmaes or racos",
+                self.optimizer
             );
         }
         if self.checkpoint_secs.is_nan() || self.checkpoint_secs < 0.0 {
@@ -146,7 +244,7 @@ impl RunConfig {
                 depth: self.depth,
                 iterations: self.iterations,
                 env_steps: self.env_steps,
-                policy,
+                policy: self.policy.0.clone(),
                 lstm_hidden: self.lstm_hidden,
                 eval_episodes: self.eval_episodes,
                 ddcrp: self.ddcrp,
@@ -156,8 +254,7 @@ impl RunConfig {
                 seed: self.seed,
                 checkpoint_secs: self.checkpoint_secs,
             },
-            optimizer: self.optimizer.clone(),
-            optimizer_settings,
+            backend,
         })
     }
 
@@ -207,15 +304,75 @@ mod tests {
 
     #[test]
     fn bad_method_and_policy_are_named() {
+        let e = toml::from_str::<RunConfig>("method = \"mapel\"\n").unwrap_err();
+        assert!(e.to_string().contains("mapel"), "{e}");
+        assert!(e.to_string().contains("maple-r"), "{e}");
+        let e = toml::from_str::<RunConfig>("policy = \"mlp:x\"\n").unwrap_err();
+        assert!(e.to_string().contains("mlp:x"), "{e}");
+        let e = "mlp:0".parse::<PolicyName>().unwrap_err();
+        assert!(e.contains("mlp:0") && e.contains("mlp:H1,H2"), "{e}");
+    }
+
+    #[test]
+    fn method_names_are_the_cores() {
+        use clap::ValueEnum;
+        for m in MethodName::value_variants() {
+            let clap_name = m.to_possible_value().expect("no hidden variants");
+            assert_eq!(clap_name.get_name(), m.name());
+            assert_eq!(serde_json::to_value(m).unwrap(), m.name());
+            assert_eq!(Method::from_name(m.name()), Some(Method::from(*m)));
+        }
+        assert_eq!(MethodName::value_variants().len(), Method::ALL.len());
+    }
+
+    #[test]
+    fn a_partial_backend_table_lays_its_keys_over_the_defaults() {
+        let c: RunConfig = toml::from_str(
+            "optimizer = \"racos\"\n[racos]\nprobability = 0.5\n[trpo]\ngamma = 0.9\n",
+        )
+        .unwrap();
+        assert_eq!(
+            c.racos,
+            RacosConfig {
+                probability: 0.5,
+                ..RacosConfig::default()
+            }
+        );
+        assert_eq!(c.trpo.gamma, 0.9);
+        assert_eq!(c.cmaes, CmaEsConfig::default());
+        let e = toml::from_str::<RunConfig>("[racos]\nprobablity = 0.5\n").unwrap_err();
+        assert!(e.to_string().contains("probablity"), "{e}");
+        let e = toml::from_str::<RunConfig>("[cmaes]\nseed = 3\n").unwrap_err();
+        assert!(e.to_string().contains("seed"), "{e}");
+    }
+
+    #[test]
+    fn backend_limits_are_checked_at_resolve() {
+        let c: RunConfig = toml::from_str("optimizer = \"cmaes\"\n[cmaes]\npopsize = 1\n").unwrap();
+        let e = c.resolve().err().unwrap().to_string();
+        assert!(e.contains("[cmaes]") && e.contains("popsize"), "{e}");
+        // Only the chosen backend's table is checked.
         let c = RunConfig {
-            method: "mapel".into(),
+            optimizer: OptimizerName::Racos,
+            ..c
+        };
+        assert!(c.resolve().is_ok());
+    }
+
+    #[test]
+    fn config_json_round_trips_and_old_null_tables_mean_the_defaults() {
+        let c = RunConfig {
+            optimizer: OptimizerName::Trpo,
+            policy: "mlp:64,64".parse().unwrap(),
             ..RunConfig::default()
         };
-        assert!(c.resolve().err().unwrap().to_string().contains("mapel"));
-        let c = RunConfig {
-            policy: "mlp:x".into(),
-            ..RunConfig::default()
-        };
-        assert!(c.resolve().err().unwrap().to_string().contains("mlp:x"));
+        let text = serde_json::to_string_pretty(&c).unwrap();
+        assert_eq!(serde_json::from_str::<RunConfig>(&text).unwrap(), c);
+        let mut old: serde_json::Value = serde_json::from_str(&text).unwrap();
+        for t in ["cmaes", "racos", "trpo"] {
+            old[t] = serde_json::Value::Null;
+        }
+        let back: RunConfig = serde_json::from_value(old).unwrap();
+        assert_eq!(back, c);
     }
 }

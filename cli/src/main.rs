@@ -1,6 +1,6 @@
 //! `maple`: parse → run → exit code. Errors are printed once, as a chain.
 
-use clap::{Parser, Subcommand};
+use clap::{CommandFactory, FromArgMatches, Parser, Subcommand};
 use std::process::ExitCode;
 
 mod bench;
@@ -16,12 +16,45 @@ mod progress;
 mod reuse;
 mod train;
 
+/// Short examples of each job, shown by `maple --help`.
+const EXAMPLES: &str = "\
+Examples:
+  maple --env PointGoal-v0 --optimizer racos --out runs/pg
+      train (the default job, same as `maple train ...`)
+  maple train --env HalfCheetah-v5 --method maple-p --optimizer trpo --policy mlp:64,64
+  maple train --resume runs/pg
+      continue an interrupted run
+  maple reuse --run runs/pg --test-tasks 20
+      score the trained meta-policy on unseen tasks
+  maple envs list
+  maple envs check PointGoal-v0
+  maple bench optimizers --optimizer sracos --dim 100
+  maple bench learning --env Swimmer-v5 --out bench/swimmer
+
+Every setting of a run can also come from a TOML file (--config, docs/CONFIG.md).";
+
 /// maple: reusable policies over a distribution of RL tasks (MAPLE, shallow trails).
+///
+/// Without a subcommand, maple trains: `maple --optimizer racos ...` is
+/// `maple train --optimizer racos ...`.
 #[derive(Parser)]
-#[command(name = "maple", version, about, propagate_version = true)]
+#[command(
+    name = "maple",
+    version,
+    propagate_version = true,
+    args_conflicts_with_subcommands = true,
+    arg_required_else_help = true,
+    after_help = EXAMPLES
+)]
 struct Cli {
     #[command(subcommand)]
-    command: Command,
+    command: Option<Command>,
+    /// `maple train`'s flags, for `maple` without a subcommand.
+    #[command(
+        flatten,
+        next_help_heading = "Train (the job when no subcommand is given)"
+    )]
+    train: train::TrainArgs,
 }
 
 #[derive(Subcommand)]
@@ -33,18 +66,26 @@ enum Command {
     Train(train::TrainArgs),
     /// Reuse a trained meta-policy on unseen tasks.
     Reuse(reuse::ReuseArgs),
-    /// Measure speed: envs, optimizers.
+    /// Measure speed and learning: envs, optimizers, learning curves.
     #[command(subcommand)]
     Bench(bench::BenchCommand),
 }
 
 fn main() -> ExitCode {
-    let cli = Cli::parse();
+    let matches = Cli::command().get_matches();
+    let cli = match Cli::from_arg_matches(&matches) {
+        Ok(cli) => cli,
+        Err(e) => e.exit(),
+    };
     let result = match cli.command {
-        Command::Envs(c) => envs::run(c),
-        Command::Train(a) => train::run(a),
-        Command::Reuse(a) => reuse::run(a),
-        Command::Bench(c) => bench::run(c),
+        None => train::run(cli.train.with_sources(&matches)),
+        Some(Command::Envs(c)) => envs::run(c),
+        Some(Command::Train(a)) => {
+            let m = matches.subcommand_matches("train").unwrap_or(&matches);
+            train::run(a.with_sources(m))
+        }
+        Some(Command::Reuse(a)) => reuse::run(a),
+        Some(Command::Bench(c)) => bench::run(c),
     };
     match result {
         Ok(code) => code,

@@ -1,88 +1,132 @@
-//! The one place that knows every optimizer backend: names → constructors.
+//! The one table of optimizer backends: each name, its config type and its
+//! constructor. Every other module goes through [`OptimizerName`] and
+//! [`BackendConfig`]; no other file matches on backend names.
 
-use anyhow::{Context, bail};
+use maple_cmaes::{CmaEs, CmaEsConfig};
 use maple_core::search::{Optimizer, SearchError};
-use serde_json::Value;
+use maple_racos::{Racos, RacosConfig};
+use maple_trpo::{Trpo, TrpoConfig};
+use serde::{Deserialize, Serialize};
 
-/// Backend names accepted by `--optimizer`.
-pub const NAMES: [&str; 3] = ["cmaes", "racos", "trpo"];
-
-/// The default settings of a backend, as JSON (the seed is set per run).
-fn defaults(name: &str) -> anyhow::Result<Value> {
-    Ok(match name {
-        "cmaes" => serde_json::to_value(maple_cmaes::CmaEsConfig::new(0))?,
-        // For policies: 8 samples per iteration, evaluated in parallel, and the
-        // zero (linear) policy among the initial samples.
-        "racos" => serde_json::to_value(
-            maple_racos::RacosConfig::new(0)
-                .with_mode(maple_racos::RacosMode::Parallel { batch: 8 })?
-                .with_initial_point(true),
-        )?,
-        "trpo" => serde_json::to_value(maple_trpo::TrpoConfig::default())?,
-        other => bail!(
-            "unknown optimizer `{other}`: expected one of {}",
-            NAMES.join(", ")
-        ),
-    })
+/// A backend, by the name `--optimizer` and the config files use.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
+#[serde(rename_all = "lowercase")]
+pub enum OptimizerName {
+    /// CMA-ES (full covariance up to 100 parameters, sep-CMA above); `[cmaes]` table.
+    Cmaes,
+    /// RACOS/SRACOS, classification-based; `[racos]` table.
+    Racos,
+    /// TRPO, a policy-gradient method learning from trajectories; `[trpo]` table.
+    Trpo,
 }
 
-/// The defaults of `name` with the user's settings laid over them. Unknown
-/// keys are errors naming the key, so a typo never goes unnoticed.
-pub fn resolve_settings(name: &str, overlay: Option<&Value>) -> anyhow::Result<Value> {
-    let mut settings = defaults(name)?;
-    if let Some(Value::Object(user)) = overlay {
-        let base = settings
-            .as_object_mut()
-            .context("optimizer defaults are an object")?;
-        for (k, v) in user {
-            if k == "seed" {
-                bail!(
-                    "[{name}] seed: the optimizer's seed derives from the run's seed; set `seed` at the top level"
-                );
-            }
-            if !base.contains_key(k) {
-                let known: Vec<&String> = base.keys().filter(|k| *k != "seed").collect();
-                bail!("unknown {name} setting `{k}` (known: {known:?})");
-            }
-            base.insert(k.clone(), v.clone());
+impl OptimizerName {
+    /// The name as written on the command line and in config files.
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Cmaes => "cmaes",
+            Self::Racos => "racos",
+            Self::Trpo => "trpo",
         }
-    } else if overlay.is_some() {
-        bail!("[{name}] settings must be a table");
     }
-    // Validate now, not in the middle of a run.
-    make(name, &settings, 0).map_err(|e| anyhow::anyhow!("{e}"))?;
-    Ok(settings)
-}
 
-fn with_seed(settings: &Value, seed: u64) -> Value {
-    let mut s = settings.clone();
-    if let Some(o) = s.as_object_mut()
-        && o.contains_key("seed")
-    {
-        o.insert("seed".into(), Value::from(seed));
+    /// Whether the backend learns from trajectories through the policy's
+    /// gradient (TRPO) rather than from episode returns alone. Such a backend
+    /// needs a feed-forward policy it can backpropagate through.
+    pub fn uses_gradients(self) -> bool {
+        matches!(self, Self::Trpo)
     }
-    s
-}
 
-fn parse<T: serde::de::DeserializeOwned>(name: &'static str, v: Value) -> Result<T, SearchError> {
-    serde_json::from_value(v).map_err(|e| SearchError::Config {
-        optimizer: name,
-        message: e.to_string(),
-    })
-}
-
-/// Construct backend `name` with resolved `settings` and `seed`.
-pub fn make(name: &str, settings: &Value, seed: u64) -> Result<Box<dyn Optimizer>, SearchError> {
-    let s = with_seed(settings, seed);
-    Ok(match name {
-        "cmaes" => Box::new(maple_cmaes::CmaEs::new(parse("cmaes", s)?)?),
-        "racos" => Box::new(maple_racos::Racos::new(parse("racos", s)?)?),
-        "trpo" => Box::new(maple_trpo::Trpo::new(parse("trpo", s)?, seed)?),
-        other => {
-            return Err(SearchError::Other(format!(
-                "unknown optimizer `{other}`: expected one of {}",
-                NAMES.join(", ")
-            )));
+    /// The settings of this backend among a run's three tables.
+    pub fn select(
+        self,
+        cmaes: &CmaEsConfig,
+        racos: &RacosConfig,
+        trpo: &TrpoConfig,
+    ) -> BackendConfig {
+        match self {
+            Self::Cmaes => BackendConfig::Cmaes(cmaes.clone()),
+            Self::Racos => BackendConfig::Racos(racos.clone()),
+            Self::Trpo => BackendConfig::Trpo(trpo.clone()),
         }
-    })
+    }
+}
+
+impl std::fmt::Display for OptimizerName {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+/// One backend with its settings; [`BackendConfig::check`] validates them once,
+/// [`BackendConfig::make`] builds an optimizer for a seed.
+#[derive(Debug, Clone, PartialEq)]
+pub enum BackendConfig {
+    Cmaes(CmaEsConfig),
+    Racos(RacosConfig),
+    Trpo(TrpoConfig),
+}
+
+impl BackendConfig {
+    /// Which backend.
+    pub fn name(&self) -> OptimizerName {
+        match self {
+            Self::Cmaes(_) => OptimizerName::Cmaes,
+            Self::Racos(_) => OptimizerName::Racos,
+            Self::Trpo(_) => OptimizerName::Trpo,
+        }
+    }
+
+    /// Check the settings with the backend's own `check()`; the error names
+    /// the table, the field and the limit.
+    pub fn check(&self) -> anyhow::Result<()> {
+        let result = match self {
+            Self::Cmaes(c) => c.check().map_err(|e| e.to_string()),
+            Self::Racos(c) => c.check().map_err(|e| e.to_string()),
+            Self::Trpo(c) => c.check().map_err(|e| e.to_string()),
+        };
+        result.map_err(|e| anyhow::anyhow!("[{}] {e}", self.name()))
+    }
+
+    /// A fresh optimizer seeded by `seed` (a run derives one per policy search).
+    pub fn make(&self, seed: u64) -> Result<Box<dyn Optimizer>, SearchError> {
+        Ok(match self {
+            Self::Cmaes(c) => Box::new(CmaEs::new(c.clone(), seed)?),
+            Self::Racos(c) => Box::new(Racos::new(c.clone(), seed)?),
+            Self::Trpo(c) => Box::new(Trpo::new(c.clone(), seed)?),
+        })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use clap::ValueEnum;
+
+    #[test]
+    fn names_agree_between_clap_serde_and_the_backends() {
+        for n in OptimizerName::value_variants() {
+            let clap_name = n.to_possible_value().expect("no hidden variants");
+            assert_eq!(clap_name.get_name(), n.name());
+            assert_eq!(serde_json::to_value(n).unwrap(), n.name());
+            let backend = n.select(
+                &CmaEsConfig::default(),
+                &RacosConfig::default(),
+                &TrpoConfig::default(),
+            );
+            assert_eq!(backend.name(), *n);
+            let opt = backend.make(0).expect("defaults are valid");
+            assert_eq!(opt.name(), n.name());
+        }
+    }
+
+    #[test]
+    fn check_names_the_table_and_the_field() {
+        let bad = BackendConfig::Racos(RacosConfig {
+            probability: 2.0,
+            ..RacosConfig::default()
+        });
+        let e = bad.check().unwrap_err().to_string();
+        assert!(e.contains("[racos]") && e.contains("probability"), "{e}");
+    }
 }

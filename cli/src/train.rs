@@ -1,7 +1,7 @@
 //! `maple train`: one run folder per run (config, log, CSVs, plots, artifact, summary).
 
-use crate::config::RunConfig;
-use crate::optimizers;
+use crate::config::{MethodName, PolicyName, RunConfig};
+use crate::optimizers::OptimizerName;
 use crate::plots::{self, Series};
 use crate::plugins::PluginArgs;
 use crate::progress::Progress;
@@ -12,46 +12,58 @@ use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 use std::time::Instant;
 
-/// Train policies into a run folder. Every setting also comes from `--config FILE.toml`;
-/// flags override the file.
-#[derive(clap::Args)]
+/// The defaults every train flag shows in `--help`: those of [`RunConfig`].
+fn defaults() -> RunConfig {
+    RunConfig::default()
+}
+
+/// Train policies into a run folder.
+///
+/// Every setting can also come from `--config FILE.toml` (docs/CONFIG.md):
+/// flags given on the command line override the file, which overrides the
+/// defaults shown here.
+#[derive(clap::Args, Debug)]
 pub struct TrainArgs {
     /// Env id, e.g. HalfCheetah-v5 or PointGoal-v0 (`maple envs list`).
-    #[arg(long)]
-    env: Option<String>,
-    /// maple-p | maple-r | single | nogrouping-p | nogrouping-r | lstm | none.
-    #[arg(long)]
-    method: Option<String>,
-    /// trpo | cmaes | racos.
-    #[arg(long)]
-    optimizer: Option<String>,
-    /// linear | mlp:H1,H2,... (default linear).
-    #[arg(long)]
-    policy: Option<String>,
+    #[arg(long, default_value_t = defaults().env)]
+    env: String,
+    /// Method to train.
+    #[arg(long, value_enum, default_value_t = defaults().method)]
+    method: MethodName,
+    /// Optimizer of every policy search; its settings are the `[cmaes]`, `[racos]`
+    /// or `[trpo]` table of --config.
+    #[arg(long, value_enum, default_value_t = defaults().optimizer)]
+    optimizer: OptimizerName,
+    /// Policy network of prototypes and sub-policies: linear, or mlp:H1,H2,...
+    /// (tanh hidden layers, e.g. mlp:64,64).
+    #[arg(long, value_name = "linear|mlp:H1,H2,...", default_value_t = defaults().policy)]
+    policy: PolicyName,
     /// m: number of training tasks drawn from the env's task distribution.
-    #[arg(long)]
-    train_tasks: Option<usize>,
+    #[arg(long, default_value_t = defaults().train_tasks)]
+    train_tasks: usize,
     /// N: iterations of each shallow trail (prototype).
-    #[arg(long)]
-    depth: Option<u64>,
+    #[arg(long, default_value_t = defaults().depth)]
+    depth: u64,
     /// T: iterations of each trained policy.
-    #[arg(long)]
-    iterations: Option<u64>,
-    /// Also stop each trained policy after this many env steps.
+    #[arg(long, default_value_t = defaults().iterations)]
+    iterations: u64,
+    /// Also stop each trained policy after this many env steps [default: no step limit].
     #[arg(long)]
     env_steps: Option<u64>,
-    #[arg(long)]
-    seed: Option<u64>,
+    /// The run's seed; every random choice derives from it.
+    #[arg(long, default_value_t = defaults().seed)]
+    seed: u64,
     /// Worker threads (0 = one per core). Results do not depend on it.
-    #[arg(long)]
-    threads: Option<usize>,
-    /// Run folder (default runs/<env>-<method>-<optimizer>-s<seed>).
+    #[arg(long, default_value_t = defaults().threads)]
+    threads: usize,
+    /// Run folder [default: runs/<env>-<method>-<optimizer>-s<seed>].
     #[arg(long)]
     out: Option<PathBuf>,
-    /// TOML file with any of the settings (see docs/CONFIG.md).
+    /// TOML file with any of the settings (see docs/CONFIG.md) [default: none].
     #[arg(long)]
     config: Option<PathBuf>,
-    /// Continue the run in this folder after an interruption (settings come from its config.json).
+    /// Continue the run in this folder after an interruption (settings come
+    /// from its config.json; only --threads may be given with it).
     #[arg(long, conflicts_with_all = ["env", "method", "optimizer", "policy", "train_tasks", "depth", "iterations", "env_steps", "seed", "out", "config"])]
     resume: Option<PathBuf>,
     /// Print the summary as JSON.
@@ -59,12 +71,36 @@ pub struct TrainArgs {
     json: bool,
     #[command(flatten)]
     plugins: PluginArgs,
+    /// The ids of the flags given on the command line (the others keep the
+    /// config file's value, or the default).
+    #[arg(skip)]
+    given: Vec<String>,
 }
 
 impl TrainArgs {
+    /// Note which flags `matches` (of `maple train` or of plain `maple`) were
+    /// given on the command line, so that defaults do not override the file.
+    pub fn with_sources(mut self, matches: &clap::ArgMatches) -> Self {
+        self.given = matches
+            .ids()
+            .filter(|id| {
+                matches!(
+                    matches.value_source(id.as_str()),
+                    Some(clap::parser::ValueSource::CommandLine)
+                )
+            })
+            .map(|id| id.as_str().to_owned())
+            .collect();
+        self
+    }
+
+    fn given(&self, id: &str) -> bool {
+        self.given.iter().any(|g| g == id)
+    }
+
     fn apply(&self, cfg: &mut RunConfig) {
         macro_rules! set {
-            ($($f:ident),*) => {$( if let Some(v) = &self.$f { cfg.$f = v.clone(); } )*};
+            ($($f:ident),*) => {$( if self.given(stringify!($f)) { cfg.$f = self.$f.clone(); } )*};
         }
         set!(
             env,
@@ -74,6 +110,7 @@ impl TrainArgs {
             train_tasks,
             depth,
             iterations,
+            env_steps,
             seed,
             threads
         );
@@ -84,8 +121,8 @@ pub fn run(args: TrainArgs) -> anyhow::Result<ExitCode> {
     let (cfg, dir, resuming) = match &args.resume {
         Some(dir) => {
             let mut cfg = RunConfig::load_json(&dir.join("config.json"))?;
-            if let Some(t) = args.threads {
-                cfg.threads = t;
+            if args.given("threads") {
+                cfg.threads = args.threads;
             }
             (cfg, dir.clone(), true)
         }
@@ -169,8 +206,7 @@ pub(crate) fn train_in(
     resuming: bool,
     pool: &rayon::ThreadPool,
 ) -> anyhow::Result<(TrainOutcome, f64)> {
-    let make =
-        |seed: u64| optimizers::make(&resolved.optimizer, &resolved.optimizer_settings, seed);
+    let make = |seed: u64| resolved.backend.make(seed);
     let mut trainer = Trainer::new(
         resolved.maple.clone(),
         factory,
@@ -268,7 +304,7 @@ pub(crate) fn write_run_folder(
     let label = format!("{} / {} on {}", cfg.method, cfg.optimizer, cfg.env);
     if !out.curve.is_empty() {
         let by_iter = Series {
-            name: cfg.method.clone(),
+            name: cfg.method.to_string(),
             points: out
                 .curve
                 .iter()
@@ -286,7 +322,7 @@ pub(crate) fn write_run_folder(
             ),
         )?;
         let by_steps = Series {
-            name: cfg.method.clone(),
+            name: cfg.method.to_string(),
             points: out
                 .curve_env_steps
                 .iter()

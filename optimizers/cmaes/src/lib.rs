@@ -41,8 +41,8 @@
 //! ```
 //! use maple_cmaes::{CmaEs, CmaEsConfig, CmaMode};
 //! use maple_core::search::{Budget, Executor, functions::{FunctionProblem, TestFunction}};
-//! let config = CmaEsConfig::new(7).with_mode(CmaMode::Separable);
-//! let mut opt = CmaEs::new(config).unwrap();
+//! let config = CmaEsConfig::default().with_mode(CmaMode::Separable);
+//! let mut opt = CmaEs::new(config, 7).unwrap();
 //! let mut problem = FunctionProblem::new(TestFunction::Sphere, 10);
 //! let run = Executor::new(Budget::evaluations(2_000)).run(&mut opt, &mut problem).unwrap();
 //! assert!(run.best_cost < 1e-3);
@@ -56,6 +56,7 @@ use nalgebra::{DMatrix, DVector, SymmetricEigen};
 use rand::{Rng as _, SeedableRng};
 use rand_distr::StandardNormal;
 use serde::{Deserialize, Serialize};
+use thiserror::Error;
 
 const NAME: &str = "cmaes";
 
@@ -71,25 +72,59 @@ pub enum CmaMode {
     Separable,
 }
 
-/// Settings of [`CmaEs`]. Defaults: `mode` [`CmaMode::Auto`], `popsize` `None`
-/// (λ = 4 + ⌊3 ln n⌋), `sigma0` `None` ([`Objective::initial_step`]),
-/// `full_max_dim` 100, `seed` as given.
+/// Largest population size λ a config may ask for: each generation holds λ
+/// candidates of n parameters (pycma's default λ is 31 at n = 10,000).
+pub const MAX_POPSIZE: usize = 10_000;
+
+/// Largest [`CmaEsConfig::full_max_dim`]: a full covariance of this dimension is
+/// 800 MB and is eigendecomposed every few generations.
+pub const MAX_FULL_MAX_DIM: usize = 10_000;
+
+/// Settings of [`CmaEs`]; the seed is not a setting, it is given to
+/// [`CmaEs::new`] (a run derives it from its own seed).
+///
+/// Defaults: `mode` [`CmaMode::Auto`], `popsize` `None` (λ = 4 + ⌊3 ln n⌋),
+/// `sigma0` `None` ([`Objective::initial_step`]), `full_max_dim` 100. Read from
+/// TOML or JSON, missing keys take these defaults and unknown keys are errors.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
 pub struct CmaEsConfig {
     pub mode: CmaMode,
-    /// Population size λ (≥ 2); `None` = 4 + ⌊3 ln n⌋.
+    /// Population size λ, in [2, [`MAX_POPSIZE`]]; `None` = 4 + ⌊3 ln n⌋.
     pub popsize: Option<usize>,
     /// Initial step size σ₀ (> 0, finite); `None` = the objective's `initial_step()`.
     pub sigma0: Option<f64>,
-    /// Largest dimension for which [`CmaMode::Auto`] uses the full covariance.
+    /// Largest dimension for which [`CmaMode::Auto`] uses the full covariance
+    /// (at most [`MAX_FULL_MAX_DIM`]).
     pub full_max_dim: usize,
-    /// Seed of the optimizer's own ChaCha8 stream.
-    pub seed: u64,
 }
 
 impl Default for CmaEsConfig {
     fn default() -> Self {
-        Self::new(0)
+        Self {
+            mode: CmaMode::Auto,
+            popsize: None,
+            sigma0: None,
+            full_max_dim: 100,
+        }
+    }
+}
+
+/// An invalid [`CmaEsConfig`], found once by [`CmaEsConfig::check`]: the field
+/// and the limit it broke.
+#[derive(Debug, Clone, PartialEq, Error)]
+pub enum CmaEsConfigError {
+    #[error("`{name}` must be {requirement}, got {value}")]
+    OutOfRange {
+        name: &'static str,
+        requirement: &'static str,
+        value: f64,
+    },
+}
+
+impl From<CmaEsConfigError> for SearchError {
+    fn from(e: CmaEsConfigError) -> Self {
+        config_error(e.to_string())
     }
 }
 
@@ -101,58 +136,59 @@ fn config_error(message: impl Into<String>) -> SearchError {
 }
 
 impl CmaEsConfig {
-    /// The defaults with the given seed.
-    pub fn new(seed: u64) -> Self {
-        Self {
-            mode: CmaMode::Auto,
-            popsize: None,
-            sigma0: None,
-            full_max_dim: 100,
-            seed,
-        }
-    }
     /// Set the covariance model.
     pub fn with_mode(mut self, mode: CmaMode) -> Self {
         self.mode = mode;
         self
     }
-    /// Set λ; fails unless λ ≥ 2.
-    pub fn with_popsize(mut self, popsize: usize) -> Result<Self, SearchError> {
+    /// Set λ; fails unless 2 ≤ λ ≤ [`MAX_POPSIZE`].
+    pub fn with_popsize(mut self, popsize: usize) -> Result<Self, CmaEsConfigError> {
         self.popsize = Some(popsize);
         self.check()?;
         Ok(self)
     }
     /// Set σ₀; fails unless finite and > 0.
-    pub fn with_sigma0(mut self, sigma0: f64) -> Result<Self, SearchError> {
+    pub fn with_sigma0(mut self, sigma0: f64) -> Result<Self, CmaEsConfigError> {
         self.sigma0 = Some(sigma0);
         self.check()?;
         Ok(self)
     }
-    /// Set the Auto threshold.
-    pub fn with_full_max_dim(mut self, full_max_dim: usize) -> Self {
+    /// Set the Auto threshold; fails above [`MAX_FULL_MAX_DIM`].
+    pub fn with_full_max_dim(mut self, full_max_dim: usize) -> Result<Self, CmaEsConfigError> {
         self.full_max_dim = full_max_dim;
-        self
+        self.check()?;
+        Ok(self)
     }
-    /// Set the seed.
-    pub fn with_seed(mut self, seed: u64) -> Self {
-        self.seed = seed;
-        self
-    }
-    /// Validate the settings.
-    pub fn check(&self) -> Result<(), SearchError> {
-        if let Some(l) = self.popsize
-            && l < 2
-        {
-            return Err(config_error(format!("popsize must be at least 2, got {l}")));
+    /// Check every setting; [`CmaEs::new`] calls it.
+    pub fn check(&self) -> Result<(), CmaEsConfigError> {
+        let range = |name, requirement, value: f64, ok: bool| {
+            if ok && value.is_finite() {
+                Ok(())
+            } else {
+                Err(CmaEsConfigError::OutOfRange {
+                    name,
+                    requirement,
+                    value,
+                })
+            }
+        };
+        if let Some(l) = self.popsize {
+            range(
+                "popsize",
+                "in [2, 10000]",
+                l as f64,
+                (2..=MAX_POPSIZE).contains(&l),
+            )?;
         }
-        if let Some(s) = self.sigma0
-            && !(s.is_finite() && s > 0.0)
-        {
-            return Err(config_error(format!(
-                "sigma0 must be finite and > 0, got {s}"
-            )));
+        if let Some(s) = self.sigma0 {
+            range("sigma0", "finite and > 0", s, s > 0.0)?;
         }
-        Ok(())
+        range(
+            "full_max_dim",
+            "at most 10000",
+            self.full_max_dim as f64,
+            self.full_max_dim <= MAX_FULL_MAX_DIM,
+        )
     }
 }
 
@@ -554,11 +590,12 @@ pub struct CmaEs {
 }
 
 impl CmaEs {
-    /// A fresh optimizer; fails if the config is invalid.
-    pub fn new(config: CmaEsConfig) -> Result<Self, SearchError> {
+    /// A fresh optimizer drawing from its own ChaCha8 stream seeded by `seed`;
+    /// fails if the config is invalid.
+    pub fn new(config: CmaEsConfig, seed: u64) -> Result<Self, CmaEsConfigError> {
         config.check()?;
         Ok(Self {
-            rng: Rng::seed_from_u64(config.seed),
+            rng: Rng::seed_from_u64(seed),
             config,
             dist: None,
             best: None,
@@ -730,9 +767,34 @@ mod tests {
 
     #[test]
     fn setters_validate() {
-        assert!(CmaEsConfig::new(0).with_popsize(1).is_err());
-        assert!(CmaEsConfig::new(0).with_sigma0(0.0).is_err());
-        assert!(CmaEsConfig::new(0).with_sigma0(f64::NAN).is_err());
-        assert!(CmaEsConfig::new(0).with_popsize(8).is_ok());
+        let d = CmaEsConfig::default;
+        assert!(d().with_popsize(1).is_err());
+        assert!(d().with_sigma0(0.0).is_err());
+        assert!(d().with_sigma0(f64::NAN).is_err());
+        assert!(d().with_popsize(8).is_ok());
+        assert!(d().with_full_max_dim(MAX_FULL_MAX_DIM + 1).is_err());
+        let e = d().with_popsize(MAX_POPSIZE + 1).unwrap_err();
+        assert!(
+            e.to_string().contains("`popsize` must be in [2, 10000]"),
+            "{e}"
+        );
+        assert!(CmaEs::new(d(), 0).is_ok());
+    }
+
+    #[test]
+    fn partial_tables_take_the_defaults_and_unknown_keys_are_named() {
+        let c: CmaEsConfig = serde_json::from_str(r#"{"popsize": 12}"#).unwrap();
+        assert_eq!(c, d_with_popsize(12));
+        let e = serde_json::from_str::<CmaEsConfig>(r#"{"popsiz": 12}"#).unwrap_err();
+        assert!(e.to_string().contains("popsiz"), "{e}");
+        let e = serde_json::from_str::<CmaEsConfig>(r#"{"seed": 1}"#).unwrap_err();
+        assert!(e.to_string().contains("seed"), "{e}");
+    }
+
+    fn d_with_popsize(l: usize) -> CmaEsConfig {
+        CmaEsConfig {
+            popsize: Some(l),
+            ..CmaEsConfig::default()
+        }
     }
 }

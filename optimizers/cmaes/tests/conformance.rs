@@ -6,7 +6,9 @@ use maple_core::search::functions::TestFunction;
 use maple_optimizer_conformance::{Case, SolveTarget, Thresholds, check_all, check_solves};
 
 fn maker(mode: CmaMode) -> impl Fn(&Case) -> Box<dyn Optimizer> {
-    move |c: &Case| Box::new(CmaEs::new(CmaEsConfig::new(c.seed).with_mode(mode)).expect("valid"))
+    move |c: &Case| {
+        Box::new(CmaEs::new(CmaEsConfig::default().with_mode(mode), c.seed).expect("valid"))
+    }
 }
 
 fn contracts() -> Thresholds {
@@ -64,7 +66,7 @@ fn sep_cmaes_solves_ackley_100() {
 fn auto_mode_switches_at_the_threshold() {
     use maple_core::search::{Budget, Executor, functions::FunctionProblem};
     for (dim, sep) in [(100, false), (101, true)] {
-        let mut opt = CmaEs::new(CmaEsConfig::new(0)).expect("valid");
+        let mut opt = CmaEs::new(CmaEsConfig::default(), 0).expect("valid");
         let mut p = FunctionProblem::new(TestFunction::Sphere, dim);
         Executor::new(Budget::iterations(1))
             .run(&mut opt, &mut p)

@@ -13,7 +13,8 @@ fn full_mode_is_as_good_as_the_crate_on_the_sphere() {
     let mut ours_worst: f64 = 0.0;
     let mut crate_worst: f64 = 0.0;
     for seed in 0..5 {
-        let mut opt = CmaEs::new(CmaEsConfig::new(seed).with_mode(CmaMode::Full)).expect("valid");
+        let mut opt =
+            CmaEs::new(CmaEsConfig::default().with_mode(CmaMode::Full), seed).expect("valid");
         let mut p = FunctionProblem::new(TestFunction::Sphere, dim);
         let ours = Executor::new(Budget::evaluations(budget))
             .run(&mut opt, &mut p)

@@ -38,11 +38,13 @@
 //!   evaluated in one [`Objective::evaluate`] call (parallel in the problem), then
 //!   folded in one by one in draw order. This is what RL runs use.
 //!
-//! # Defaults (ZOOpt's)
-//! probability 0.99; `(train_size, positive_size)` from `auto_set(budget_hint)`:
+//! # Defaults
+//! [`RacosConfig::zoopt`] is ZOOpt's: probability 0.99; `(train_size, positive_size)` from `auto_set(budget_hint)`:
 //! budget ≤ 50 → (4, 1), ≤ 100 → (6, 1), ≤ 1000 → (12, 2), else (22, 2) (no hint:
 //! (22, 2)); uncertain bits from the dimension: n ≤ 100 → 1, n ≤ 1000 → 2, else 3;
 //! replacement WR; 100 cumulative distinct-sample failures; no initial point.
+//! [`RacosConfig::default`] is maple's setting for policies: the same, but
+//! `Parallel { batch: 8 }` and the initial point (the zero policy) included.
 //!
 //! Deviations, all without effect on the distribution of the search: draws come
 //! from a ChaCha8 stream (not numpy's), and the classifier keeps its own list of
@@ -52,7 +54,7 @@
 //! ```
 //! use maple_racos::{Racos, RacosConfig};
 //! use maple_core::search::{Budget, Executor, functions::{FunctionProblem, TestFunction}};
-//! let mut opt = Racos::new(RacosConfig::new(7).with_budget_hint(2_000)).unwrap();
+//! let mut opt = Racos::new(RacosConfig::zoopt().with_budget_hint(2_000), 7).unwrap();
 //! let mut problem = FunctionProblem::new(TestFunction::Sphere, 10);
 //! let run = Executor::new(Budget::evaluations(2_000)).run(&mut opt, &mut problem).unwrap();
 //! assert!(run.best_cost < 0.05);
@@ -64,6 +66,7 @@ use maple_core::search::{IterReport, Objective, Optimizer, Problem, SearchError}
 use maple_core::seed::Rng;
 use rand::{Rng as _, SeedableRng};
 use serde::{Deserialize, Serialize};
+use thiserror::Error;
 
 const NAME: &str = "racos";
 /// ZOOpt's `gl.precision`: two solutions are equal if every coordinate differs by less.
@@ -92,33 +95,74 @@ pub enum Replacement {
     Lm,
 }
 
-/// Settings of [`Racos`]; see the crate docs for the defaults.
+/// Largest `train_size` a config may ask for (ZOOpt's default is 22; each
+/// solution holds n parameters and every sample scans all of them).
+pub const MAX_TRAIN_SIZE: usize = 10_000;
+
+/// Largest `batch` of [`RacosMode::Parallel`]: samples drawn and held per iteration.
+pub const MAX_BATCH: usize = 10_000;
+
+/// Settings of [`Racos`]; the seed is not a setting, it is given to
+/// [`Racos::new`] (a run derives it from its own seed).
+///
+/// [`Default`] is maple's setting for policy search: SRACOS updates with 8
+/// samples per iteration evaluated in one parallel call
+/// (`Parallel { batch: 8 }`), and the objective's initial point (the zero
+/// policy) among the initial samples; everything else is ZOOpt's (see the crate
+/// docs). [`RacosConfig::zoopt`] is ZOOpt's own default (SRACOS, one sample per
+/// iteration, no initial point). Read from TOML or JSON, missing keys take the
+/// [`Default`] values and unknown keys are errors.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
 pub struct RacosConfig {
     pub mode: RacosMode,
-    /// The budget ZOOpt's `auto_set` sizes the sets for (the executor's budget is the real limit).
+    /// The budget ZOOpt's `auto_set` sizes the sets for (≥ 3; the executor's
+    /// budget is the real limit).
     pub budget_hint: Option<u64>,
-    /// Chance of sampling from the learned region (default 0.99).
+    /// Chance of sampling from the learned region, in [0, 1] (default 0.99).
     pub probability: f64,
-    /// Solutions kept (default from `auto_set`).
+    /// Solutions kept, at most [`MAX_TRAIN_SIZE`] (default from `auto_set`).
     pub train_size: Option<usize>,
-    /// Positives among them (default from `auto_set`).
+    /// Positives among them, in [1, train_size) (default from `auto_set`).
     pub positive_size: Option<usize>,
-    /// Coordinates redrawn per sample (default from the dimension).
+    /// Coordinates redrawn per sample, ≥ 1, at most the dimension (default from
+    /// the dimension).
     pub uncertain_bits: Option<usize>,
     pub replacement: Replacement,
     /// Cumulative failed distinct-sample attempts before stopping (default 100).
     pub max_not_distinct: u32,
-    /// Put the objective's initial point first among the initial samples (default
-    /// false; turn it on for policies so that the zero policy is in the set).
+    /// Put the objective's initial point first among the initial samples
+    /// (default true: the zero policy is in the set; ZOOpt: false).
     pub include_initial_point: bool,
-    /// Seed of the optimizer's own ChaCha8 stream.
-    pub seed: u64,
 }
 
 impl Default for RacosConfig {
     fn default() -> Self {
-        Self::new(0)
+        Self {
+            mode: RacosMode::Parallel { batch: 8 },
+            include_initial_point: true,
+            ..Self::zoopt()
+        }
+    }
+}
+
+/// An invalid [`RacosConfig`], found once by [`RacosConfig::check`]: the field
+/// and the limit it broke.
+#[derive(Debug, Clone, PartialEq, Error)]
+pub enum RacosConfigError {
+    #[error("`{name}` must be {requirement}, got {value}")]
+    OutOfRange {
+        name: &'static str,
+        requirement: &'static str,
+        value: f64,
+    },
+    #[error("need 1 <= `positive_size` < `train_size`, got {positive} and {train}")]
+    Sizes { train: usize, positive: usize },
+}
+
+impl From<RacosConfigError> for SearchError {
+    fn from(e: RacosConfigError) -> Self {
+        config_error(e.to_string())
     }
 }
 
@@ -130,11 +174,13 @@ fn config_error(message: impl Into<String>) -> SearchError {
 }
 
 /// ZOOpt's `auto_set(budget)`: (train_size, positive_size).
-pub fn auto_set(budget: u64) -> Result<(usize, usize), SearchError> {
+pub fn auto_set(budget: u64) -> Result<(usize, usize), RacosConfigError> {
     match budget {
-        0..=2 => Err(config_error(format!(
-            "budget must be at least 3, got {budget}"
-        ))),
+        0..=2 => Err(RacosConfigError::OutOfRange {
+            name: "budget_hint",
+            requirement: "at least 3",
+            value: budget as f64,
+        }),
         3..=50 => Ok((4, 1)),
         51..=100 => Ok((6, 1)),
         101..=1000 => Ok((12, 2)),
@@ -152,8 +198,8 @@ pub fn default_uncertain_bits(dim: usize) -> usize {
 }
 
 impl RacosConfig {
-    /// ZOOpt's defaults (SRACOS) with the given seed.
-    pub fn new(seed: u64) -> Self {
+    /// ZOOpt's defaults: SRACOS (one sample per iteration), no initial point.
+    pub fn zoopt() -> Self {
         Self {
             mode: RacosMode::Sequential,
             budget_hint: None,
@@ -164,35 +210,34 @@ impl RacosConfig {
             replacement: Replacement::Wr,
             max_not_distinct: 100,
             include_initial_point: false,
-            seed,
         }
     }
-    /// Set the variant; `Parallel { batch }` needs batch ≥ 1.
-    pub fn with_mode(mut self, mode: RacosMode) -> Result<Self, SearchError> {
+    /// Set the variant; `Parallel { batch }` needs 1 ≤ batch ≤ [`MAX_BATCH`].
+    pub fn with_mode(mut self, mode: RacosMode) -> Result<Self, RacosConfigError> {
         self.mode = mode;
         self.check()?;
         Ok(self)
     }
-    /// Size the sets for this budget (≥ 3).
+    /// Size the sets for this budget (≥ 3, checked by [`RacosConfig::check`]).
     pub fn with_budget_hint(mut self, budget: u64) -> Self {
         self.budget_hint = Some(budget);
         self
     }
     /// Set the probability of sampling from the learned region (in [0, 1]).
-    pub fn with_probability(mut self, p: f64) -> Result<Self, SearchError> {
+    pub fn with_probability(mut self, p: f64) -> Result<Self, RacosConfigError> {
         self.probability = p;
         self.check()?;
         Ok(self)
     }
-    /// Set (train_size, positive_size); needs 1 ≤ positive_size < train_size.
-    pub fn with_sizes(mut self, train: usize, positive: usize) -> Result<Self, SearchError> {
+    /// Set (train_size, positive_size); needs 1 ≤ positive_size < train_size ≤ [`MAX_TRAIN_SIZE`].
+    pub fn with_sizes(mut self, train: usize, positive: usize) -> Result<Self, RacosConfigError> {
         self.train_size = Some(train);
         self.positive_size = Some(positive);
         self.check()?;
         Ok(self)
     }
     /// Set the uncertain bits (≥ 1).
-    pub fn with_uncertain_bits(mut self, ub: usize) -> Result<Self, SearchError> {
+    pub fn with_uncertain_bits(mut self, ub: usize) -> Result<Self, RacosConfigError> {
         self.uncertain_bits = Some(ub);
         self.check()?;
         Ok(self)
@@ -207,41 +252,53 @@ impl RacosConfig {
         self.include_initial_point = on;
         self
     }
-    /// Set the seed.
-    pub fn with_seed(mut self, seed: u64) -> Self {
-        self.seed = seed;
-        self
-    }
 
     /// (train_size, positive_size) after `auto_set`.
-    pub fn sizes(&self) -> Result<(usize, usize), SearchError> {
+    pub fn sizes(&self) -> Result<(usize, usize), RacosConfigError> {
         let auto = match self.budget_hint {
             Some(b) => auto_set(b)?,
             None => (22, 2),
         };
         let train = self.train_size.unwrap_or(auto.0);
         let positive = self.positive_size.unwrap_or(auto.1);
+        if train > MAX_TRAIN_SIZE {
+            return Err(RacosConfigError::OutOfRange {
+                name: "train_size",
+                requirement: "at most 10000",
+                value: train as f64,
+            });
+        }
         if positive == 0 || positive >= train {
-            return Err(config_error(format!(
-                "need 1 <= positive_size < train_size, got {positive} and {train}"
-            )));
+            return Err(RacosConfigError::Sizes { train, positive });
         }
         Ok((train, positive))
     }
 
-    /// Validate the settings.
-    pub fn check(&self) -> Result<(), SearchError> {
-        if !(0.0..=1.0).contains(&self.probability) {
-            return Err(config_error(format!(
-                "probability must be in [0, 1], got {}",
-                self.probability
-            )));
+    /// Check every setting; [`Racos::new`] calls it.
+    pub fn check(&self) -> Result<(), RacosConfigError> {
+        let range = |name, requirement, value: f64, ok: bool| {
+            if ok && value.is_finite() {
+                Ok(())
+            } else {
+                Err(RacosConfigError::OutOfRange {
+                    name,
+                    requirement,
+                    value,
+                })
+            }
+        };
+        let p = self.probability;
+        range("probability", "in [0, 1]", p, (0.0..=1.0).contains(&p))?;
+        if let Some(ub) = self.uncertain_bits {
+            range("uncertain_bits", "at least 1", ub as f64, ub >= 1)?;
         }
-        if self.uncertain_bits == Some(0) {
-            return Err(config_error("uncertain_bits must be at least 1"));
-        }
-        if let RacosMode::Parallel { batch: 0 } = self.mode {
-            return Err(config_error("parallel batch must be at least 1"));
+        if let RacosMode::Parallel { batch } = self.mode {
+            range(
+                "mode.parallel.batch",
+                "in [1, 10000]",
+                batch as f64,
+                (1..=MAX_BATCH).contains(&batch),
+            )?;
         }
         self.sizes().map(|_| ())
     }
@@ -431,12 +488,13 @@ fn update_sequential(replacement: Replacement, rng: &mut Rng, data: &mut Data, s
 }
 
 impl Racos {
-    /// A fresh optimizer; fails if the config is invalid.
-    pub fn new(config: RacosConfig) -> Result<Self, SearchError> {
+    /// A fresh optimizer drawing from its own ChaCha8 stream seeded by `seed`;
+    /// fails if the config is invalid.
+    pub fn new(config: RacosConfig, seed: u64) -> Result<Self, RacosConfigError> {
         config.check()?;
         let (train_size, positive_size) = config.sizes()?;
         Ok(Self {
-            rng: Rng::seed_from_u64(config.seed),
+            rng: Rng::seed_from_u64(seed),
             config,
             train_size,
             positive_size,
@@ -775,13 +833,48 @@ mod tests {
 
     #[test]
     fn setters_validate() {
-        assert!(RacosConfig::new(0).with_probability(1.5).is_err());
-        assert!(RacosConfig::new(0).with_sizes(2, 2).is_err());
+        let z = RacosConfig::zoopt;
+        assert!(z().with_probability(1.5).is_err());
+        assert!(z().with_probability(f64::NAN).is_err());
+        assert!(z().with_sizes(2, 2).is_err());
+        assert!(z().with_mode(RacosMode::Parallel { batch: 0 }).is_err());
+        assert!(z().with_budget_hint(2).check().is_err());
+        let e = z().with_sizes(MAX_TRAIN_SIZE + 1, 2).unwrap_err();
         assert!(
-            RacosConfig::new(0)
-                .with_mode(RacosMode::Parallel { batch: 0 })
-                .is_err()
+            e.to_string().contains("`train_size` must be at most 10000"),
+            "{e}"
         );
-        assert!(RacosConfig::new(0).with_budget_hint(2).check().is_err());
+        let e = z()
+            .with_mode(RacosMode::Parallel {
+                batch: MAX_BATCH + 1,
+            })
+            .unwrap_err();
+        assert!(e.to_string().contains("mode.parallel.batch"), "{e}");
+        assert!(Racos::new(RacosConfig::default(), 0).is_ok());
+    }
+
+    #[test]
+    fn default_is_the_policy_search_setting_and_tables_are_strict() {
+        let d = RacosConfig::default();
+        assert_eq!(d.mode, RacosMode::Parallel { batch: 8 });
+        assert!(d.include_initial_point);
+        assert_eq!(
+            RacosConfig {
+                mode: RacosMode::Sequential,
+                include_initial_point: false,
+                ..d.clone()
+            },
+            RacosConfig::zoopt()
+        );
+        let c: RacosConfig = serde_json::from_str(r#"{"probability": 0.5}"#).unwrap();
+        assert_eq!(
+            c,
+            RacosConfig {
+                probability: 0.5,
+                ..d
+            }
+        );
+        let e = serde_json::from_str::<RacosConfig>(r#"{"probablity": 0.5}"#).unwrap_err();
+        assert!(e.to_string().contains("probablity"), "{e}");
     }
 }

@@ -7,11 +7,11 @@ use maple_racos::{Racos, RacosConfig, RacosMode};
 
 fn maker(mode: RacosMode) -> impl Fn(&Case) -> Box<dyn Optimizer> {
     move |c: &Case| {
-        let config = RacosConfig::new(c.seed)
+        let config = RacosConfig::zoopt()
             .with_budget_hint(c.budget)
             .with_mode(mode)
             .expect("valid mode");
-        Box::new(Racos::new(config).expect("valid config"))
+        Box::new(Racos::new(config, c.seed).expect("valid config"))
     }
 }
 

@@ -49,8 +49,13 @@ use thiserror::Error;
 /// Differences from sb3-contrib: conjugate gradient starts from 0 (baselines)
 /// instead of `1e-4·N(0, I)`; observations are normalised by the problem
 /// (ARS-style), not by a `VecNormalize` wrapper, and rewards are not scaled.
+///
+/// The seed is not a setting: it is given to [`Trpo::new`]. Read from TOML or
+/// JSON, missing keys take the defaults and unknown keys are errors. Sizes are
+/// bounded (see [`TrpoConfig::check`]) so that a typo cannot allocate or loop
+/// without end.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(default)]
+#[serde(default, deny_unknown_fields)]
 pub struct TrpoConfig {
     /// Minimum env steps sampled per iteration (SB3 `n_steps · n_envs`): default
     /// 2048. Whole episodes are run, one per task per round, so a batch may be
@@ -134,6 +139,13 @@ impl Default for TrpoConfig {
     }
 }
 
+/// Most hidden layers of the value network.
+pub const MAX_VALUE_LAYERS: usize = 16;
+/// Widest hidden layer of the value network.
+pub const MAX_VALUE_WIDTH: usize = 4096;
+/// Most env steps per iteration (and largest critic minibatch): the batch is held in memory.
+pub const MAX_STEPS_PER_ITERATION: usize = 10_000_000;
+
 /// An invalid [`TrpoConfig`] (found once, by [`TrpoConfig::check`]).
 #[derive(Debug, Clone, PartialEq, Error)]
 pub enum TrpoConfigError {
@@ -143,8 +155,10 @@ pub enum TrpoConfigError {
         requirement: &'static str,
         value: f64,
     },
-    #[error("`value_hidden` sizes must be positive")]
-    ValueHidden,
+    #[error(
+        "`value_hidden` must have at most {MAX_VALUE_LAYERS} layers of 1 to {MAX_VALUE_WIDTH} units, got {0:?}"
+    )]
+    ValueHidden(Vec<usize>),
     #[error("`initial` has a non-finite value at {0}")]
     NonFiniteInitial(usize),
 }
@@ -174,11 +188,14 @@ impl TrpoConfig {
         };
         let unit = |v: f64| (0.0..=1.0).contains(&v);
         let pos = |v: f64| v > 0.0;
-        range(
+        let size = |name, requirement, value: usize, max: usize| {
+            range(name, requirement, value as f64, (1..=max).contains(&value))
+        };
+        size(
             "steps_per_iteration",
-            "≥ 1",
-            self.steps_per_iteration as f64,
-            self.steps_per_iteration >= 1,
+            "in [1, 10000000]",
+            self.steps_per_iteration,
+            MAX_STEPS_PER_ITERATION,
         )?;
         range("gamma", "in [0, 1]", self.gamma, unit(self.gamma))?;
         range(
@@ -188,12 +205,7 @@ impl TrpoConfig {
             unit(self.gae_lambda),
         )?;
         range("target_kl", "> 0", self.target_kl, pos(self.target_kl))?;
-        range(
-            "cg_max_steps",
-            "≥ 1",
-            self.cg_max_steps as f64,
-            self.cg_max_steps >= 1,
-        )?;
+        size("cg_max_steps", "in [1, 1000]", self.cg_max_steps, 1000)?;
         range("cg_damping", "≥ 0", self.cg_damping, self.cg_damping >= 0.0)?;
         range(
             "cg_residual_tol",
@@ -208,11 +220,11 @@ impl TrpoConfig {
             f,
             f > 0.0 && f < 1.0,
         )?;
-        range(
+        size(
             "line_search_max_iter",
-            "≥ 1",
-            self.line_search_max_iter as f64,
-            self.line_search_max_iter >= 1,
+            "in [1, 1000]",
+            self.line_search_max_iter,
+            1000,
         )?;
         range(
             "critic_learning_rate",
@@ -239,11 +251,17 @@ impl TrpoConfig {
             b2,
             (0.0..1.0).contains(&b2),
         )?;
-        range(
+        size(
             "batch_size",
-            "≥ 1",
-            self.batch_size as f64,
-            self.batch_size >= 1,
+            "in [1, 10000000]",
+            self.batch_size,
+            MAX_STEPS_PER_ITERATION,
+        )?;
+        range(
+            "n_critic_updates",
+            "at most 10000",
+            self.n_critic_updates as f64,
+            self.n_critic_updates <= 10_000,
         )?;
         range(
             "advantage_eps",
@@ -270,8 +288,13 @@ impl TrpoConfig {
             self.value_head_gain,
             pos(self.value_head_gain),
         )?;
-        if self.value_hidden.contains(&0) {
-            return Err(TrpoConfigError::ValueHidden);
+        if self.value_hidden.len() > MAX_VALUE_LAYERS
+            || self
+                .value_hidden
+                .iter()
+                .any(|w| !(1..=MAX_VALUE_WIDTH).contains(w))
+        {
+            return Err(TrpoConfigError::ValueHidden(self.value_hidden.clone()));
         }
         if let Some(p) = &self.initial
             && let Some(i) = p.iter().position(|v| !v.is_finite())

@@ -302,4 +302,40 @@ fn config_is_checked_once() {
         ..TrpoConfig::default()
     };
     assert!(Trpo::new(bad, 0).is_err());
+    for bad in [
+        TrpoConfig {
+            steps_per_iteration: MAX_STEPS_PER_ITERATION + 1,
+            ..TrpoConfig::default()
+        },
+        TrpoConfig {
+            cg_damping: f64::NAN,
+            ..TrpoConfig::default()
+        },
+        TrpoConfig {
+            value_hidden: vec![64, MAX_VALUE_WIDTH + 1],
+            ..TrpoConfig::default()
+        },
+    ] {
+        let e = bad.check().unwrap_err().to_string();
+        assert!(
+            ["steps_per_iteration", "cg_damping", "value_hidden"]
+                .iter()
+                .any(|f| e.contains(f)),
+            "{e}"
+        );
+    }
+}
+
+#[test]
+fn partial_tables_take_the_defaults_and_unknown_keys_are_named() {
+    let c: TrpoConfig = serde_json::from_str(r#"{"gamma": 0.9}"#).unwrap();
+    assert_eq!(
+        c,
+        TrpoConfig {
+            gamma: 0.9,
+            ..TrpoConfig::default()
+        }
+    );
+    let e = serde_json::from_str::<TrpoConfig>(r#"{"gamam": 0.9}"#).unwrap_err();
+    assert!(e.to_string().contains("gamam"), "{e}");
 }
