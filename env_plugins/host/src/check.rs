@@ -120,7 +120,6 @@ fn defaults(spec: &EnvSpec) -> Vec<f64> {
     spec.task_params.iter().map(|p| p.default_value).collect()
 }
 
-
 /// One episode as recorded by the checker.
 #[derive(Debug, PartialEq)]
 struct Trajectory {
