@@ -25,9 +25,9 @@ use std::path::Path;
 #[derive(Debug, Serialize)]
 pub(crate) struct Summary<'a> {
     pub env: &'a str,
-    pub method: &'a str,
-    pub optimizer: &'a str,
-    pub policy: &'a str,
+    pub method: String,
+    pub optimizer: String,
+    pub policy: String,
     pub seed: u64,
     /// m, the number of training tasks.
     pub train_tasks: usize,
@@ -157,9 +157,9 @@ pub(crate) fn write_run_folder<'a>(
 
     let summary = Summary {
         env: &cfg.env,
-        method: &cfg.method,
-        optimizer: &cfg.optimizer,
-        policy: &cfg.policy,
+        method: cfg.method.to_string(),
+        optimizer: cfg.optimizer.to_string(),
+        policy: cfg.policy.to_string(),
         seed: cfg.seed,
         train_tasks: out.meta.train_tasks.len(),
         k: out.meta.k,
