@@ -5,7 +5,7 @@
 //! frame_skip MuJoCo steps), with pseudo-random actions from a fixed seed.
 
 use crate::rng::SplitMix64;
-use crate::{EnvKind, MujocoEnv, MujocoEnvError, envs};
+use crate::{EnvKind, MujocoEnv, MujocoEnvError, env as envs};
 use mujoco_rs::prelude::MjData;
 use std::sync::Arc;
 use std::time::Instant;

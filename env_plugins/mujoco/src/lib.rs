@@ -21,13 +21,15 @@
 //! ```
 
 pub mod bench;
+mod env;
 mod envs;
 mod log_hook;
 pub mod plugin;
 mod rng;
 pub mod task;
 
-pub use envs::{EnvKind, MujocoEnv, StepOut};
+pub use env::{MujocoEnv, StepOut};
+pub use envs::EnvKind;
 pub use task::{TaskParamSpec, TaskSpec, spec_for_options, task_spec};
 
 /// Why creating or stepping an env failed.

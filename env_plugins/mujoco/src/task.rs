@@ -386,7 +386,7 @@ pub fn task_spec(env_id: &str, options: Option<&str>) -> Result<TaskSpec, Mujoco
     let env =
         EnvKind::from_id(env_id).ok_or_else(|| MujocoEnvError::UnknownEnv(env_id.to_string()))?;
     let specs = parse_options(options)?.unwrap_or_else(|| env.default_task_params());
-    let model = crate::envs::base_model(env)?;
+    let model = crate::env::base_model(env)?;
     let resolved = resolve(env, model, &specs)?;
     Ok(TaskSpec {
         names: resolved.iter().map(|p| p.name.clone()).collect(),
