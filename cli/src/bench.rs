@@ -5,7 +5,7 @@ use std::process::ExitCode;
 
 #[derive(Subcommand)]
 pub enum BenchCommand {
-    /// Env steps per second through the ABI vs direct, 1 and 2 threads.
+    /// Env steps per second through the plugin ABI, 1 and 2 threads and 2 processes.
     Envs(crate::bench_envs::BenchEnvsArgs),
     /// Optimizer time per 1,000 samples on sphere/ackley.
     Optimizers(crate::bench_optimizers::BenchOptimizersArgs),

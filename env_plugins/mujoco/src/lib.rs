@@ -20,7 +20,6 @@
 //! # Ok::<(), maple_env_mujoco::MujocoEnvError>(())
 //! ```
 
-pub mod bench;
 mod env;
 mod envs;
 mod log_hook;
