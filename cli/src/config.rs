@@ -165,6 +165,81 @@ pub struct RunConfig {
     pub task_params: Option<Vec<TaskParamEntry>>,
 }
 
+/// Lay `over` onto `base`: objects merge key by key, anything else replaces.
+fn merge(base: &mut serde_json::Value, over: serde_json::Value) {
+    match (base, over) {
+        (serde_json::Value::Object(b), serde_json::Value::Object(o)) => {
+            for (k, v) in o {
+                match b.get_mut(&k) {
+                    Some(slot) => merge(slot, v),
+                    None => {
+                        b.insert(k, v);
+                    }
+                }
+            }
+        }
+        (slot, v) => *slot = v,
+    }
+}
+
+/// A named set of defaults; a config file and flags override it.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
+#[serde(rename_all = "kebab-case")]
+pub enum Preset {
+    /// The paper's setting: TRPO on a 64×64 tanh MLP, γ = 0.99, m = 40
+    /// training tasks, depth N = 2, T = 100 iterations, dd-CRP α = 0.05,
+    /// ρ = 0.1, a 100-tree random forest. Days of compute on 2 cores.
+    Paper,
+    /// A small setting for 2-core machines: m = 10, N = 2, T = 20, linear
+    /// policy, CMA-ES; dd-CRP and forest as the paper.
+    Quick,
+}
+
+impl Preset {
+    /// The preset's settings (everything else at the plain defaults).
+    pub fn config(self) -> RunConfig {
+        let plain = RunConfig::default();
+        match self {
+            Self::Paper => RunConfig {
+                optimizer: OptimizerName::Trpo,
+                policy: PolicyName(PolicyArch::Mlp {
+                    hidden: vec![64, 64],
+                }),
+                train_tasks: 40,
+                depth: 2,
+                iterations: 100,
+                ddcrp: DdCrpConfig {
+                    alpha: 0.05,
+                    rho: 0.1,
+                    ..plain.ddcrp
+                },
+                trpo: TrpoConfig {
+                    gamma: 0.99,
+                    ..plain.trpo.clone()
+                },
+                ..plain
+            },
+            Self::Quick => RunConfig {
+                optimizer: OptimizerName::Cmaes,
+                policy: PolicyName(PolicyArch::Linear),
+                train_tasks: 10,
+                depth: 2,
+                iterations: 20,
+                ..plain
+            },
+        }
+    }
+}
+
+impl std::fmt::Display for Preset {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(match self {
+            Self::Paper => "paper",
+            Self::Quick => "quick",
+        })
+    }
+}
+
 impl Default for RunConfig {
     fn default() -> Self {
         let m = MapleConfig::default();
@@ -214,6 +289,20 @@ impl RunConfig {
             };
             anyhow::anyhow!("config {} is malformed{hint}: {e}", path.display())
         })
+    }
+
+    /// Read a TOML config file laid over `base` (a preset's settings):
+    /// keys in the file win, nested tables are merged key by key, unknown
+    /// keys are errors.
+    pub fn load_toml_over(path: &Path, base: &RunConfig) -> anyhow::Result<Self> {
+        let text = std::fs::read_to_string(path)
+            .with_context(|| format!("cannot read config {}", path.display()))?;
+        let file: toml::Table = toml::from_str(&text)
+            .map_err(|e| anyhow::anyhow!("config {} is malformed: {e}", path.display()))?;
+        let mut merged = serde_json::to_value(base)?;
+        merge(&mut merged, serde_json::to_value(file)?);
+        serde_json::from_value(merged)
+            .map_err(|e| anyhow::anyhow!("config {} is malformed: {e}", path.display()))
     }
 
     /// Read a run folder's `config.json`.
@@ -292,6 +381,35 @@ impl RunConfig {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn issue_13_the_paper_preset_is_the_papers_setting() {
+        let p = Preset::Paper.config();
+        assert_eq!(p.optimizer, OptimizerName::Trpo);
+        assert_eq!(p.policy.to_string(), "mlp:64,64");
+        assert_eq!((p.train_tasks, p.depth, p.iterations), (40, 2, 100));
+        assert_eq!((p.ddcrp.alpha, p.ddcrp.rho), (0.05, 0.1));
+        assert_eq!(p.trpo.gamma, 0.99);
+        assert_eq!(p.forest.n_trees, 100);
+        p.resolve().expect("the paper preset is valid");
+        let q = Preset::Quick.config();
+        assert_eq!((q.train_tasks, q.depth, q.iterations), (10, 2, 20));
+        q.resolve().expect("the quick preset is valid");
+    }
+
+    #[test]
+    fn a_config_file_is_laid_over_the_preset_key_by_key() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("c.toml");
+        std::fs::write(&path, "iterations = 7\n[ddcrp]\nrho = 0.3\n").unwrap();
+        let c = RunConfig::load_toml_over(&path, &Preset::Paper.config()).unwrap();
+        assert_eq!(c.iterations, 7);
+        assert_eq!((c.ddcrp.alpha, c.ddcrp.rho), (0.05, 0.3));
+        assert_eq!(c.optimizer, OptimizerName::Trpo);
+        std::fs::write(&path, "[ddcrp]\nrhoo = 0.3\n").unwrap();
+        let e = RunConfig::load_toml_over(&path, &Preset::Quick.config()).unwrap_err();
+        assert!(e.to_string().contains("rhoo"), "{e}");
+    }
 
     #[test]
     fn toml_with_unknown_keys_is_refused() {

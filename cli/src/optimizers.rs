@@ -3,7 +3,7 @@
 //! [`BackendConfig`]; no other file matches on backend names.
 
 use maple_cmaes::{CmaEs, CmaEsConfig};
-use maple_core::search::{Optimizer, SearchError};
+use maple_core::search::{Budget, Optimizer, SearchError};
 use maple_racos::{Racos, RacosConfig};
 use maple_trpo::{Trpo, TrpoConfig};
 use serde::{Deserialize, Serialize};
@@ -88,6 +88,20 @@ impl BackendConfig {
         result.map_err(|e| anyhow::anyhow!("[{}] {e}", self.name()))
     }
 
+    /// The settings for one search with `budget`: RACOS without a
+    /// `budget_hint` gets iterations × samples per iteration, so its sets are
+    /// sized as ZOOpt's `auto_set` sizes them (without it, a depth-2 trail
+    /// would be 22 uniform samples and 8 from the model: random search).
+    pub fn for_budget(&self, budget: &Budget) -> BackendConfig {
+        match (self, budget.max_iterations) {
+            (Self::Racos(c), Some(iterations)) if c.budget_hint.is_none() => {
+                let hint = iterations.saturating_mul(c.samples_per_iteration()).max(3);
+                Self::Racos(c.clone().with_budget_hint(hint))
+            }
+            _ => self.clone(),
+        }
+    }
+
     /// A fresh optimizer seeded by `seed` (a run derives one per policy search).
     pub fn make(&self, seed: u64) -> Result<Box<dyn Optimizer>, SearchError> {
         Ok(match self {
@@ -102,6 +116,27 @@ impl BackendConfig {
 mod tests {
     use super::*;
     use clap::ValueEnum;
+
+    #[test]
+    fn issue_13_racos_sizes_its_sets_from_the_search_budget() {
+        let racos = BackendConfig::Racos(RacosConfig::default());
+        // A depth-2 trail at 8 samples per iteration: ZOOpt's auto_set(16) = (4, 1).
+        let BackendConfig::Racos(trail) = racos.for_budget(&Budget::iterations(2)) else {
+            unreachable!()
+        };
+        assert_eq!(trail.budget_hint, Some(16));
+        assert_eq!(trail.sizes().unwrap(), (4, 1));
+        // A group policy of T = 100: auto_set(800) = (12, 2).
+        let BackendConfig::Racos(group) = racos.for_budget(&Budget::iterations(100)) else {
+            unreachable!()
+        };
+        assert_eq!(group.sizes().unwrap(), (12, 2));
+        // A hint the user set is kept; other backends are unchanged.
+        let own = BackendConfig::Racos(RacosConfig::default().with_budget_hint(5_000));
+        assert_eq!(own.for_budget(&Budget::iterations(2)), own);
+        let cma = BackendConfig::Cmaes(CmaEsConfig::default());
+        assert_eq!(cma.for_budget(&Budget::iterations(2)), cma);
+    }
 
     #[test]
     fn names_agree_between_clap_serde_and_the_backends() {

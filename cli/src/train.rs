@@ -20,12 +20,20 @@ fn defaults() -> RunConfig {
 ///
 /// Every setting can also come from `--config FILE.toml` (docs/CONFIG.md):
 /// flags given on the command line override the file, which overrides the
-/// defaults shown here.
+/// preset, which overrides the plain defaults shown here. The plain defaults
+/// are maple's own, not the paper's: the paper's m, N, T, dd-CRP and forest
+/// with a linear policy and CMA-ES. `--preset paper` is the paper's setting
+/// (TRPO, 64×64 tanh MLP, γ 0.99); `--preset quick` a small one for 2 cores.
 #[derive(clap::Args, Debug)]
 pub struct TrainArgs {
     /// Env id, e.g. HalfCheetah-v5 or PointGoal-v0 (`maple envs list`).
     #[arg(long, default_value_t = defaults().env)]
     env: String,
+    /// Start from a named set of defaults: paper (TRPO, mlp:64,64, γ 0.99,
+    /// m 40, N 2, T 100, dd-CRP α 0.05 ρ 0.1) or quick (CMA-ES, linear, m 10,
+    /// N 2, T 20) [default: none, the plain defaults below].
+    #[arg(long, value_enum)]
+    preset: Option<crate::config::Preset>,
     /// Method to train.
     #[arg(long, value_enum, default_value_t = defaults().method)]
     method: MethodName,
@@ -63,7 +71,7 @@ pub struct TrainArgs {
     config: Option<PathBuf>,
     /// Continue the run in this folder after an interruption (settings come
     /// from its config.json; only --threads may be given with it).
-    #[arg(long, conflicts_with_all = ["env", "method", "optimizer", "policy", "train_tasks", "depth", "iterations", "env_steps", "seed", "out", "config"])]
+    #[arg(long, conflicts_with_all = ["env", "method", "optimizer", "policy", "train_tasks", "depth", "iterations", "env_steps", "seed", "out", "config", "preset"])]
     resume: Option<PathBuf>,
     /// Print the summary as JSON.
     #[arg(long)]
@@ -126,9 +134,11 @@ pub fn run(args: TrainArgs) -> anyhow::Result<ExitCode> {
             (cfg, dir.clone(), true)
         }
         None => {
+            let base = args.preset.map_or_else(RunConfig::default, |p| p.config());
             let mut cfg = match &args.config {
+                Some(p) if args.preset.is_some() => RunConfig::load_toml_over(p, &base)?,
                 Some(p) => RunConfig::load_toml(p)?,
-                None => RunConfig::default(),
+                None => base,
             };
             args.apply(&mut cfg);
             let dir = args.out.clone().unwrap_or_else(|| {
@@ -205,7 +215,9 @@ pub(crate) fn train_in(
     resuming: bool,
     pool: &rayon::ThreadPool,
 ) -> anyhow::Result<(TrainOutcome, f64)> {
-    let make = |seed: u64| resolved.backend.make(seed);
+    let make = |seed: u64, budget: &maple_core::search::Budget| {
+        resolved.backend.for_budget(budget).make(seed)
+    };
     let mut trainer = Trainer::new(
         resolved.maple.clone(),
         factory,

@@ -28,8 +28,10 @@ use std::time::Duration;
 
 use super::reward_matrix::RewardMatrix;
 
-/// Makes the optimizer of a search from its seed (the CLI maps names to backends).
-pub type MakeOptimizer<'a> = dyn Fn(u64) -> Result<Box<dyn Optimizer>, SearchError> + Sync + 'a;
+/// Makes the optimizer of a search from its seed and its budget (the CLI maps
+/// names to backends; RACOS sizes its sets from the budget, as ZOOpt's `auto_set`).
+pub type MakeOptimizer<'a> =
+    dyn Fn(u64, &Budget) -> Result<Box<dyn Optimizer>, SearchError> + Sync + 'a;
 
 /// A finished search.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -201,7 +203,8 @@ impl<'a> Run<'a> {
             seed::derive(search_seed, "problem", 0),
         );
         let mut optimizer =
-            (self.make_optimizer)(seed::derive(search_seed, "optimizer", 0)).map_err(search_err)?;
+            (self.make_optimizer)(seed::derive(search_seed, "optimizer", 0), &spec.budget)
+                .map_err(search_err)?;
         // Searches happen in a fixed order, so the interrupted one is the first unfinished one.
         let resumed = self.checkpoint.current.take_if(|cur| cur.label == label);
         let history = match resumed {

@@ -253,6 +253,16 @@ impl RacosConfig {
         self
     }
 
+    /// Samples evaluated per iteration after the first: 1 (Sequential), the
+    /// batch (Parallel), or ZOOpt's default 22 − 2 (Batch, before `auto_set`).
+    pub fn samples_per_iteration(&self) -> u64 {
+        match self.mode {
+            RacosMode::Sequential => 1,
+            RacosMode::Parallel { batch } => batch as u64,
+            RacosMode::Batch => 20,
+        }
+    }
+
     /// (train_size, positive_size) after `auto_set`.
     pub fn sizes(&self) -> Result<(usize, usize), RacosConfigError> {
         let auto = match self.budget_hint {
