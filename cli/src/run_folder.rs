@@ -351,7 +351,7 @@ mod tests {
         let returns = std::fs::read_to_string(dir.path().join("returns.csv")).unwrap();
         assert_eq!(
             returns,
-            "iteration,env_steps,mean_train_return\n1,100,-3\n2,200,-1.5\n"
+            "iteration,env_steps,current_return,optimizer_return\n1,100,-3,-2\n2,200,-1.5,-1\n"
         );
         let rm = std::fs::read_to_string(dir.path().join("reward_matrix.csv")).unwrap();
         assert_eq!(

@@ -29,6 +29,8 @@ use crate::seed::Rng;
 /// Unchecked dd-CRP hyperparameters. Defaults are the paper's:
 /// `alpha = 0.05`, `rho = 0.1`, `samples = 500`.
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+// Every table: missing keys take their defaults, unknown keys are refused.
+#[serde(default, deny_unknown_fields)]
 pub struct DdCrpConfig {
     /// Self-link weight α (> 0, finite). Larger α gives more tables. Default 0.05.
     pub alpha: f64,

@@ -68,6 +68,8 @@ impl MaxFeatures {
 /// `n_trees = 100`, `max_features = Sqrt`, `bootstrap = true`,
 /// `min_samples_split = 2`, `max_depth = None`.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+// Every table: missing keys take their defaults, unknown keys are refused.
+#[serde(default, deny_unknown_fields)]
 pub struct ForestConfig {
     /// Number of trees (≥ 1). Default 100.
     pub n_trees: usize,

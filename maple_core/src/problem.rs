@@ -27,7 +27,7 @@ use std::sync::Arc;
 
 /// Settings of a policy-search problem.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(default)]
+#[serde(default, deny_unknown_fields)]
 pub struct PolicyProblemConfig {
     /// Episodes per task per candidate evaluation (default 1).
     pub episodes_per_task: usize,
