@@ -11,6 +11,8 @@ pub enum BenchCommand {
     Optimizers(crate::bench_optimizers::BenchOptimizersArgs),
     /// Single-task learning curves of several optimizers and seeds on one env.
     Learning(crate::bench_learning::BenchLearningArgs),
+    /// Methods × optimizers × seeds at one env-step budget, scored on the same unseen tasks.
+    Compare(crate::bench_compare::BenchCompareArgs),
 }
 
 pub fn run(c: BenchCommand) -> anyhow::Result<ExitCode> {
@@ -18,5 +20,6 @@ pub fn run(c: BenchCommand) -> anyhow::Result<ExitCode> {
         BenchCommand::Envs(a) => crate::bench_envs::run(a),
         BenchCommand::Optimizers(a) => crate::bench_optimizers::run(a),
         BenchCommand::Learning(a) => crate::bench_learning::run(a),
+        BenchCommand::Compare(a) => crate::bench_compare::run(a),
     }
 }

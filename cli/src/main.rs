@@ -4,12 +4,14 @@ use clap::{CommandFactory, FromArgMatches, Parser, Subcommand};
 use std::process::ExitCode;
 
 mod bench;
+mod bench_compare;
 mod bench_envs;
 mod bench_learning;
 mod bench_optimizers;
 mod config;
 mod csv_file;
 mod envs;
+mod experiment;
 mod optimizers;
 mod plots;
 mod plugins;
@@ -32,6 +34,10 @@ Examples:
   maple envs check PointGoal-v0
   maple bench optimizers --optimizer sracos --dim 100
   maple bench learning --env Swimmer-v5 --out bench/swimmer
+  maple bench compare --env PointGoal-v0 --optimizers cmaes,racos --env-steps 20000 --out bench/cmp
+      methods × optimizers × seeds at one budget, scored on the same unseen tasks
+  maple experiment q1 --env Swimmer-v5 --optimizers cmaes,racos --seeds 1,2,3 --out exp/q1
+  maple experiment q3 --env Swimmer-v5 --depths 1,2 --task-counts 5,10 --out exp/q3
 
 Every setting of a run can also come from a TOML file (--config, docs/CONFIG.md).";
 
@@ -71,6 +77,9 @@ enum Command {
     /// Measure speed and learning: envs, optimizers, learning curves.
     #[command(subcommand)]
     Bench(bench::BenchCommand),
+    /// The paper's experiments (Q1, Q3) over optimizers and seeds, resumable.
+    #[command(subcommand)]
+    Experiment(experiment::ExperimentCommand),
 }
 
 fn main() -> ExitCode {
@@ -88,6 +97,7 @@ fn main() -> ExitCode {
         }
         Some(Command::Reuse(a)) => reuse::run(a),
         Some(Command::Bench(c)) => bench::run(c),
+        Some(Command::Experiment(c)) => experiment::run(c),
     };
     match result {
         Ok(code) => code,

@@ -1,0 +1,358 @@
+//! The cells of an experiment: one training run folder per (method, optimizer,
+//! seed, setting), each trained through `maple train`'s own path
+//! ([`crate::train::train_in`] and [`crate::run_folder::write_run_folder`]),
+//! each resumable, each scored on the same unseen test tasks.
+//!
+//! A cell folder `OUT/runs/<name>/` is a run folder like any other
+//! (`maple reuse --run` reads it). On a rerun, a finished cell (its
+//! `summary.json` exists) is read back instead of trained; an interrupted one
+//! resumes from its `checkpoint.json`; the test score (`test_score.json`) is
+//! kept while the test tasks are the same. Everything a report shows is read
+//! from those files, so a rerun of a finished experiment writes the same bytes.
+
+use crate::config::{MethodName, RunConfig};
+use crate::optimizers::OptimizerName;
+use crate::plugins::PluginArgs;
+use anyhow::{Context, bail};
+use maple_core::artifact::MetaPolicy;
+use serde::{Deserialize, Serialize};
+use std::path::{Path, PathBuf};
+
+/// At most this many unseen test tasks (each is at least one episode per cell).
+pub(crate) const MAX_TEST_TASKS: usize = 100_000;
+/// At most this many seeds, methods × optimizers × settings are bounded by it too.
+pub(crate) const MAX_SEEDS: usize = 1_000;
+
+/// One training run of an experiment.
+#[derive(Debug, Clone)]
+pub(crate) struct Cell {
+    /// Its complete settings (written to the cell's `config.json`).
+    pub cfg: RunConfig,
+    /// Its folder name under `OUT/runs/`.
+    pub name: String,
+}
+
+impl Cell {
+    /// The cell of `base` with these method, optimizer and seed (depth and
+    /// train_tasks as in `base`).
+    pub fn new(base: &RunConfig, method: MethodName, optimizer: OptimizerName, seed: u64) -> Self {
+        let cfg = RunConfig {
+            method,
+            optimizer,
+            seed,
+            ..base.clone()
+        };
+        let name = format!(
+            "{method}-{optimizer}-N{}-m{}-s{seed}",
+            cfg.depth, cfg.train_tasks
+        );
+        Self { cfg, name }
+    }
+}
+
+/// The unseen tasks every cell is scored on, drawn once for the experiment.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub(crate) struct TestTasks {
+    /// Seed of the tasks (label below) and of the test episodes.
+    pub seed: u64,
+    /// The label of the tasks' child seeds (e.g. `compare-test-task`).
+    pub label: String,
+    /// Deterministic episodes per test task.
+    pub episodes: usize,
+    pub tasks: Vec<Vec<f64>>,
+}
+
+/// A cell's score on the test tasks (`test_score.json`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub(crate) struct TestScore {
+    pub test: TestTasks,
+    /// Return on each test task, in order.
+    pub returns: Vec<f64>,
+    pub mean_return: f64,
+    /// Env steps of the scoring (MAPLE-R's prototype episodes included).
+    pub env_steps: u64,
+}
+
+/// The fields of a run folder's `summary.json` that reports use.
+#[derive(Debug, Clone, Deserialize)]
+struct SummaryFile {
+    mean_return_per_iteration: Vec<f64>,
+    env_steps_per_iteration: Vec<u64>,
+    mean_train_return: f64,
+    env_steps: u64,
+    wall_time: f64,
+}
+
+/// What a cell gave: its training curve, final returns and cost.
+#[derive(Debug, Clone)]
+pub(crate) struct CellData {
+    /// (iteration, env steps of the whole run so far, deterministic return of
+    /// the current solutions, mean over training tasks) per iteration.
+    pub curve: Vec<(u64, u64, f64)>,
+    /// The meta-policy's final mean return over the training tasks.
+    pub train_return: f64,
+    /// Env steps of the whole run (trails, reward matrix, policies, final evaluation).
+    pub env_steps: u64,
+    /// Seconds of training (of the last session only, if the run was resumed).
+    pub wall_s: f64,
+    pub test: Option<TestScore>,
+}
+
+/// A cell and what became of it.
+#[derive(Debug, Clone)]
+pub(crate) struct CellResult {
+    pub cell: Cell,
+    /// The data, or why the library refuses this combination.
+    pub outcome: Result<CellData, String>,
+}
+
+/// Where and how the cells run.
+pub(crate) struct Runner {
+    pub out: PathBuf,
+    pub plugins: PluginArgs,
+    /// Worker threads (0 = one per core); results do not depend on it.
+    pub threads: usize,
+}
+
+impl Runner {
+    fn runs_dir(&self) -> PathBuf {
+        self.out.join("runs")
+    }
+
+    /// Check every cell before the first write (settings, env, existing
+    /// folders), then train or read back each in order and score it on `test`.
+    /// A combination the library refuses becomes a result with its reason.
+    pub fn run(&self, cells: &[Cell], test: Option<&TestTasks>) -> anyhow::Result<Vec<CellResult>> {
+        let registry = crate::plugins::registry(&self.plugins)?;
+        // Settings errors that are not about one combination end the command.
+        let mut checked_optimizers = Vec::new();
+        for c in cells {
+            if !checked_optimizers.contains(&c.cfg.optimizer) {
+                let probe = RunConfig {
+                    method: MethodName::MapleP,
+                    ..c.cfg.clone()
+                };
+                probe.resolve()?;
+                probe.factory(&registry)?;
+                checked_optimizers.push(c.cfg.optimizer);
+            }
+        }
+        let refused: Vec<Option<String>> = cells
+            .iter()
+            .map(|c| c.cfg.resolve().err().map(|e| format!("{e:#}")))
+            .collect();
+        for (c, r) in cells.iter().zip(&refused) {
+            if r.is_none() {
+                self.check_existing(c)?;
+            }
+        }
+        std::fs::create_dir_all(self.runs_dir())
+            .with_context(|| format!("cannot create {}", self.runs_dir().display()))?;
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(self.threads)
+            .build()
+            .context("cannot start worker threads")?;
+
+        let n = cells.len();
+        let mut results = Vec::with_capacity(n);
+        for (i, (c, r)) in cells.iter().zip(refused).enumerate() {
+            let tag = format!("[{}/{n}] {}", i + 1, c.name);
+            let outcome = match r {
+                Some(reason) => {
+                    eprintln!("{tag}: refused by the library, skipped: {reason}");
+                    Err(reason)
+                }
+                None => Ok(self.run_cell(c, &tag, &registry, &pool, test)?),
+            };
+            results.push(CellResult {
+                cell: c.clone(),
+                outcome,
+            });
+        }
+        Ok(results)
+    }
+
+    /// A cell folder that exists must hold a run of the same settings.
+    fn check_existing(&self, c: &Cell) -> anyhow::Result<()> {
+        let dir = self.runs_dir().join(&c.name);
+        let path = dir.join("config.json");
+        if !path.exists() {
+            return Ok(());
+        }
+        let mut stored = RunConfig::load_json(&path)?;
+        stored.threads = c.cfg.threads;
+        if stored != c.cfg {
+            bail!(
+                "{} holds a run with other settings than this command's (compare its config.json); \
+                 choose another --out or remove that folder",
+                dir.display()
+            );
+        }
+        Ok(())
+    }
+
+    fn run_cell(
+        &self,
+        c: &Cell,
+        tag: &str,
+        registry: &maple_env_host::Registry,
+        pool: &rayon::ThreadPool,
+        test: Option<&TestTasks>,
+    ) -> anyhow::Result<CellData> {
+        let dir = self.runs_dir().join(&c.name);
+        let summary_path = dir.join("summary.json");
+        let factory = c.cfg.factory(registry)?;
+        if summary_path.exists() {
+            eprintln!("{tag}: finished earlier, read back");
+        } else {
+            let resuming = dir.join("checkpoint.json").exists();
+            if resuming {
+                eprintln!("{tag}: resuming from its checkpoint");
+            } else {
+                eprintln!("{tag}: training");
+                std::fs::create_dir_all(&dir)
+                    .with_context(|| format!("cannot create {}", dir.display()))?;
+                let _ = std::fs::remove_file(dir.join("log.jsonl"));
+                crate::train::write(
+                    &dir.join("config.json"),
+                    &serde_json::to_string_pretty(&c.cfg)?,
+                )?;
+            }
+            let resolved = c.cfg.resolve()?;
+            let distribution = c.cfg.distribution(factory.spec())?;
+            let (outcome, wall) = crate::train::train_in(
+                &c.cfg,
+                &resolved,
+                factory.clone(),
+                distribution,
+                &dir,
+                resuming,
+                pool,
+            )
+            .with_context(|| format!("training {}", dir.display()))?;
+            crate::run_folder::write_run_folder(&dir, &c.cfg, &outcome, wall)?;
+        }
+        let text = std::fs::read_to_string(&summary_path)
+            .with_context(|| format!("cannot read {}", summary_path.display()))?;
+        let s: SummaryFile = serde_json::from_str(&text)
+            .with_context(|| format!("{} is malformed", summary_path.display()))?;
+        let curve = s
+            .mean_return_per_iteration
+            .iter()
+            .zip(&s.env_steps_per_iteration)
+            .enumerate()
+            .map(|(t, (r, e))| (t as u64 + 1, *e, *r))
+            .collect();
+        let test = match test {
+            Some(t) => Some(score(&dir, t, factory, pool)?),
+            None => None,
+        };
+        let data = CellData {
+            curve,
+            train_return: s.mean_train_return,
+            env_steps: s.env_steps,
+            wall_s: s.wall_time,
+            test,
+        };
+        eprintln!(
+            "{tag}: train return {:.2}{}, {} env steps, {:.1} s",
+            data.train_return,
+            data.test.as_ref().map_or(String::new(), |t| format!(
+                ", test return {:.2}",
+                t.mean_return
+            )),
+            data.env_steps,
+            data.wall_s
+        );
+        Ok(data)
+    }
+}
+
+/// The cell's score on `test`, from `test_score.json` if it was computed on
+/// the same tasks, else by [`maple_core::maple::reuse`] (and saved).
+fn score(
+    dir: &Path,
+    test: &TestTasks,
+    factory: std::sync::Arc<dyn maple_core::env::EnvFactory>,
+    pool: &rayon::ThreadPool,
+) -> anyhow::Result<TestScore> {
+    let path = dir.join("test_score.json");
+    if let Ok(text) = std::fs::read_to_string(&path)
+        && let Ok(s) = serde_json::from_str::<TestScore>(&text)
+        && s.test == *test
+    {
+        return Ok(s);
+    }
+    let meta = MetaPolicy::load(&dir.join("meta_policy.json"))?;
+    let (results, env_steps) = pool.install(|| {
+        maple_core::maple::reuse(&meta, factory, &test.tasks, test.episodes, test.seed)
+    })?;
+    let returns: Vec<f64> = results.iter().map(|r| r.ret).collect();
+    let s = TestScore {
+        test: test.clone(),
+        mean_return: crate::train::mean(&returns),
+        returns,
+        env_steps,
+    };
+    crate::train::write(&path, &serde_json::to_string_pretty(&s)?)?;
+    Ok(s)
+}
+
+/// Draw the `k` unseen test tasks of an experiment from the env's task
+/// distribution (that of `base`, `[[task_params]]` included).
+pub(crate) fn draw_test_tasks(
+    base: &RunConfig,
+    plugins: &PluginArgs,
+    k: usize,
+    seed: u64,
+    label: &str,
+    episodes: usize,
+) -> anyhow::Result<TestTasks> {
+    anyhow::ensure!(
+        (1..=MAX_TEST_TASKS).contains(&k),
+        "--test-tasks must be between 1 and {MAX_TEST_TASKS}, not {k}"
+    );
+    anyhow::ensure!(
+        (1..=10_000).contains(&episodes),
+        "--test-episodes must be between 1 and 10000, not {episodes}"
+    );
+    let registry = crate::plugins::registry(plugins)?;
+    let factory = base.factory(&registry)?;
+    let tasks = base
+        .distribution(factory.spec())?
+        .sample_tasks(k, seed, label)?;
+    Ok(TestTasks {
+        seed,
+        label: label.into(),
+        episodes,
+        tasks,
+    })
+}
+
+/// Seeds as given, refused when empty, repeated or too many.
+pub(crate) fn check_seeds(seeds: &[u64]) -> anyhow::Result<()> {
+    anyhow::ensure!(!seeds.is_empty(), "--seeds must name at least one seed");
+    anyhow::ensure!(
+        seeds.len() <= MAX_SEEDS,
+        "--seeds names {} seeds, at most {MAX_SEEDS} are allowed",
+        seeds.len()
+    );
+    for (i, s) in seeds.iter().enumerate() {
+        if seeds[..i].contains(s) {
+            bail!("--seeds names seed {s} twice");
+        }
+    }
+    Ok(())
+}
+
+/// `items` without repeats, in order of first appearance; refused when empty.
+pub(crate) fn distinct<T: PartialEq + Copy>(items: &[T], flag: &str) -> anyhow::Result<Vec<T>> {
+    anyhow::ensure!(!items.is_empty(), "{flag} must name at least one value");
+    let mut out = Vec::new();
+    for &x in items {
+        if !out.contains(&x) {
+            out.push(x);
+        }
+    }
+    Ok(out)
+}

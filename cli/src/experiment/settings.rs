@@ -1,0 +1,59 @@
+//! The settings every cell of an experiment shares, from `--config` and flags.
+
+use crate::config::{PolicyName, RunConfig};
+use std::path::PathBuf;
+
+/// Settings shared by every cell: a TOML file (docs/CONFIG.md) under flags.
+/// A flag left out keeps the file's value, or `maple train`'s default.
+#[derive(clap::Args, Debug, Clone)]
+pub struct CellSettings {
+    /// TOML file with any of `maple train`'s settings (docs/CONFIG.md); env,
+    /// method, optimizer and seed come from this command [default: none].
+    #[arg(long)]
+    pub config: Option<PathBuf>,
+    /// m: training tasks of each cell [default: the file's, else 40].
+    #[arg(long)]
+    pub train_tasks: Option<usize>,
+    /// N: iterations of each shallow trail [default: the file's, else 2].
+    #[arg(long)]
+    pub depth: Option<u64>,
+    /// T: iterations of each trained policy, an upper bound next to the
+    /// env-step budget [default: the file's, else 100].
+    #[arg(long)]
+    pub iterations: Option<u64>,
+    /// Policy network: linear or mlp:H1,H2,... [default: the file's, else linear].
+    #[arg(long, value_name = "linear|mlp:H1,H2,...")]
+    pub policy: Option<PolicyName>,
+    /// Worker threads (0 = one per core). Results do not depend on it.
+    #[arg(long, default_value_t = 0)]
+    pub threads: usize,
+}
+
+impl CellSettings {
+    /// The base config of every cell, on `env`, with `env_steps` as each
+    /// trained policy's budget (None: the file's).
+    pub fn base(&self, env: &str, env_steps: Option<u64>) -> anyhow::Result<RunConfig> {
+        let mut cfg = match &self.config {
+            Some(p) => RunConfig::load_toml(p)?,
+            None => RunConfig::default(),
+        };
+        cfg.env = env.to_string();
+        if let Some(m) = self.train_tasks {
+            cfg.train_tasks = m;
+        }
+        if let Some(n) = self.depth {
+            cfg.depth = n;
+        }
+        if let Some(t) = self.iterations {
+            cfg.iterations = t;
+        }
+        if let Some(p) = &self.policy {
+            cfg.policy = p.clone();
+        }
+        if env_steps.is_some() {
+            cfg.env_steps = env_steps;
+        }
+        cfg.threads = self.threads;
+        Ok(cfg)
+    }
+}

@@ -1,0 +1,343 @@
+//! `maple bench compare` and `maple experiment q1|q3` on the toy PointGoal
+//! task: each writes its files with the documented columns, scores every cell
+//! on the same unseen test tasks, reads finished cells back on a rerun (same
+//! bytes), and resumes after `kill -9` to the uninterrupted result.
+
+use maple_tests::{maple, run, temp_dir};
+use serde_json::Value;
+use std::path::Path;
+use std::time::{Duration, Instant};
+
+const LONG_HEADER: &str = "experiment,env,optimizer,method,seed,iteration,env_steps,wall_s,return,column,meaning,depth,train_tasks";
+
+/// A config making TRPO cheap enough for a test, and checkpoints frequent.
+fn config(dir: &Path) -> String {
+    let path = dir.join("c.toml");
+    std::fs::write(
+        &path,
+        "checkpoint_secs = 0.0\n[trpo]\nsteps_per_iteration = 200\nn_critic_updates = 1\n",
+    )
+    .unwrap();
+    path.to_str().unwrap().to_string()
+}
+
+fn maple_ok(args: &[&str]) -> (String, String) {
+    let (out, stdout, stderr) = run(maple(args));
+    assert!(out.status.success(), "maple {args:?} failed: {stderr}");
+    (stdout, stderr)
+}
+
+fn read(p: &Path) -> String {
+    std::fs::read_to_string(p).unwrap_or_else(|e| panic!("{}: {e}", p.display()))
+}
+
+fn csv_rows(p: &Path) -> Vec<Vec<String>> {
+    // The files are written by the csv crate; fields with commas are quoted.
+    let text = read(p);
+    let mut rows = Vec::new();
+    for line in text.lines() {
+        let mut fields = Vec::new();
+        let (mut cur, mut quoted) = (String::new(), false);
+        for ch in line.chars() {
+            match ch {
+                '"' => quoted = !quoted,
+                ',' if !quoted => fields.push(std::mem::take(&mut cur)),
+                c => cur.push(c),
+            }
+        }
+        fields.push(cur);
+        rows.push(fields);
+    }
+    rows
+}
+
+/// Every top-level file of an experiment folder, by name (bytes).
+fn top_files(dir: &Path) -> Vec<(String, Vec<u8>)> {
+    let mut files: Vec<(String, Vec<u8>)> = std::fs::read_dir(dir)
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .filter(|p| p.is_file() && !p.ends_with("c.toml"))
+        .map(|p| {
+            (
+                p.file_name().unwrap().to_string_lossy().into_owned(),
+                std::fs::read(&p).unwrap(),
+            )
+        })
+        .collect();
+    files.sort();
+    files
+}
+
+/// The test tasks of every scored cell under `dir/runs`, with the cell's name.
+fn scored_tasks(dir: &Path) -> Vec<(String, Value)> {
+    let mut out: Vec<(String, Value)> = std::fs::read_dir(dir.join("runs"))
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .filter(|p| p.join("test_score.json").is_file())
+        .map(|p| {
+            let s: Value = serde_json::from_str(&read(&p.join("test_score.json"))).unwrap();
+            (
+                p.file_name().unwrap().to_string_lossy().into_owned(),
+                s["test"]["tasks"].clone(),
+            )
+        })
+        .collect();
+    out.sort_by(|a, b| a.0.cmp(&b.0));
+    out
+}
+
+#[test]
+fn bench_compare_writes_its_files_scores_every_cell_on_the_same_tasks_and_reruns_as_a_no_op() {
+    let tmp = temp_dir();
+    let out = tmp.path().join("cmp");
+    let cfg = config(tmp.path());
+    let args = [
+        "bench",
+        "compare",
+        "--env",
+        "PointGoal-v0",
+        "--methods",
+        "maple-r,lstm,single",
+        "--optimizers",
+        "cmaes,trpo",
+        "--seeds",
+        "1,2",
+        "--env-steps",
+        "600",
+        "--test-tasks",
+        "3",
+        "--train-tasks",
+        "3",
+        "--iterations",
+        "3",
+        "--config",
+        &cfg,
+        "--out",
+        out.to_str().unwrap(),
+        "--json",
+    ];
+    let (stdout, stderr) = maple_ok(&args);
+    let table: Value = serde_json::from_str(&stdout).expect("--json prints the table");
+    assert!(stderr.contains("[1/12]"), "progress on stderr: {stderr}");
+
+    // The table: one row per method × optimizer; lstm with trpo is refused with a note.
+    let rows = table["rows"].as_array().unwrap();
+    assert_eq!(rows.len(), 6);
+    let row = |m: &str, o: &str| {
+        rows.iter()
+            .find(|r| r["method"] == m && r["optimizer"] == o)
+            .unwrap_or_else(|| panic!("no row {m}/{o}"))
+    };
+    let refused = row("lstm", "trpo");
+    assert_eq!(refused["seeds"], 0);
+    assert!(
+        refused["note"].as_str().unwrap().contains("lstm"),
+        "{refused}"
+    );
+    for (m, o) in [("maple-r", "cmaes"), ("lstm", "cmaes"), ("single", "trpo")] {
+        let r = row(m, o);
+        assert_eq!(r["seeds"], 2, "{r}");
+        assert_eq!(r["note"], "");
+        for k in ["train_return_mean", "test_return_mean", "env_steps_mean"] {
+            assert!(
+                r[k].as_f64().is_some_and(f64::is_finite),
+                "{m}/{o} {k}: {r}"
+            );
+        }
+    }
+    for f in [
+        "compare.csv",
+        "compare_table.csv",
+        "compare_table.json",
+        "compare_table.md",
+        "test_tasks.csv",
+        "compare_test_return.svg",
+        "compare_test_return.png",
+        "compare_train_curve.svg",
+        "compare_train_curve.png",
+    ] {
+        assert!(out.join(f).is_file(), "{f} missing");
+    }
+    assert!(read(&out.join("compare_table.md")).contains("± "));
+
+    // The long CSV: its columns, and curve, train and test rows of every cell that ran.
+    let long = csv_rows(&out.join("compare.csv"));
+    assert_eq!(long[0].join(","), LONG_HEADER);
+    let col = |name: &str| long[0].iter().position(|c| c == name).unwrap();
+    let (method, opt, seed, column, ret) = (
+        col("method"),
+        col("optimizer"),
+        col("seed"),
+        col("column"),
+        col("return"),
+    );
+    for o in ["cmaes", "trpo"] {
+        for m in ["maple-r", "lstm", "single"] {
+            for s in ["1", "2"] {
+                let mine: Vec<&Vec<String>> = long[1..]
+                    .iter()
+                    .filter(|r| r[opt] == o && r[method] == m && r[seed] == s)
+                    .collect();
+                if (m, o) == ("lstm", "trpo") {
+                    assert!(mine.is_empty(), "a refused cell has no rows");
+                    continue;
+                }
+                let count = |c: &str| mine.iter().filter(|r| r[column] == c).count();
+                assert!(count("current_return") >= 1, "{m}/{o}/{s}");
+                assert_eq!(count("train_return"), 1, "{m}/{o}/{s}");
+                assert_eq!(count("test_return"), 1, "{m}/{o}/{s}");
+                for r in &mine {
+                    assert!(r[ret].parse::<f64>().unwrap().is_finite());
+                    assert_eq!(r[col("experiment")], "compare");
+                }
+            }
+        }
+    }
+
+    // Every cell that ran was scored on the tasks of test_tasks.csv.
+    let tasks = csv_rows(&out.join("test_tasks.csv"));
+    assert_eq!(tasks[0], ["task", "goal_angle"]);
+    let expected: Vec<Vec<f64>> = tasks[1..]
+        .iter()
+        .map(|r| r[1..].iter().map(|x| x.parse().unwrap()).collect())
+        .collect();
+    assert_eq!(expected.len(), 3);
+    let scored = scored_tasks(&out);
+    assert_eq!(scored.len(), 10, "12 cells, 2 refused: {scored:?}");
+    for (name, t) in &scored {
+        assert_eq!(*t, serde_json::json!(expected), "{name}");
+    }
+    // Distinct seeds are distinct runs, the same tasks give one test return per cell.
+    let cell = |n: &str| -> Value {
+        serde_json::from_str(&read(&out.join("runs").join(n).join("test_score.json"))).unwrap()
+    };
+    assert_ne!(
+        cell("maple-r-cmaes-N2-m3-s1")["returns"],
+        cell("maple-r-cmaes-N2-m3-s2")["returns"]
+    );
+
+    // A rerun reads every cell back and writes the same bytes.
+    let before = top_files(&out);
+    let (stdout2, stderr2) = maple_ok(&args);
+    assert_eq!(stdout2, stdout);
+    assert_eq!(stderr2.matches("finished earlier").count(), 10, "{stderr2}");
+    assert!(!stderr2.contains(": training"), "{stderr2}");
+    assert_eq!(top_files(&out), before);
+
+    // Other settings into the same folder are refused before anything is written.
+    let mut other = args.to_vec();
+    let i = other.iter().position(|a| *a == "600").unwrap();
+    other[i] = "700";
+    let (o, _, e) = run(maple(&other));
+    assert!(!o.status.success());
+    assert!(e.contains("other settings"), "{e}");
+    assert_eq!(top_files(&out), before);
+}
+
+/// The result of an experiment folder without wall times (which differ between sessions).
+fn without_wall(dir: &Path, long: &str, table: &str) -> (Vec<Vec<String>>, Value) {
+    let mut rows = csv_rows(&dir.join(long));
+    let w = rows[0].iter().position(|c| c == "wall_s").unwrap();
+    for r in &mut rows[1..] {
+        r[w].clear();
+    }
+    let mut t: Value = serde_json::from_str(&read(&dir.join(table))).unwrap();
+    for r in t["rows"].as_array_mut().unwrap() {
+        r["wall_s_mean"] = Value::Null;
+    }
+    (rows, t)
+}
+
+#[test]
+fn bench_compare_killed_mid_cell_resumes_to_the_uninterrupted_result() {
+    let tmp = temp_dir();
+    let cfg = config(tmp.path());
+    let args = |out: &Path| -> Vec<String> {
+        [
+            "bench",
+            "compare",
+            "--env",
+            "PointGoal-v0",
+            "--methods",
+            "maple-r",
+            "--optimizers",
+            "racos",
+            "--seeds",
+            "1,2",
+            "--env-steps",
+            "1000000",
+            "--test-tasks",
+            "3",
+            "--train-tasks",
+            "4",
+            // Long enough to be killed inside the second cell.
+            "--iterations",
+            "300",
+            "--config",
+            &cfg,
+            "--out",
+            out.to_str().unwrap(),
+        ]
+        .iter()
+        .map(|s| s.to_string())
+        .collect()
+    };
+    let whole = tmp.path().join("whole");
+    maple_ok(&strs(&args(&whole)));
+
+    let cut = tmp.path().join("cut");
+    let a = args(&cut);
+    let mut child = maple(&strs(&a))
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::null())
+        .spawn()
+        .unwrap();
+    let second = cut.join("runs/maple-r-racos-N2-m4-s2");
+    let start = Instant::now();
+    loop {
+        let log = std::fs::read_to_string(second.join("log.jsonl")).unwrap_or_default();
+        if log.contains("\"run\":\"group-0\"") && log.lines().count() > 30 {
+            break;
+        }
+        assert!(
+            start.elapsed() < Duration::from_secs(120),
+            "the second cell never reached group training"
+        );
+        if child.try_wait().unwrap().is_some() {
+            panic!("the command finished before it could be killed; make it longer");
+        }
+        std::thread::sleep(Duration::from_millis(5));
+    }
+    child.kill().unwrap(); // SIGKILL: no chance to clean up
+    child.wait().unwrap();
+    assert!(
+        cut.join("runs/maple-r-racos-N2-m4-s1/summary.json")
+            .is_file()
+    );
+    assert!(
+        !second.join("summary.json").exists(),
+        "killed inside the second cell"
+    );
+    assert!(!cut.join("compare.csv").exists());
+
+    let (_, stderr) = maple_ok(&strs(&a));
+    assert!(stderr.contains("s1: finished earlier"), "{stderr}");
+    assert!(
+        stderr.contains("s2: resuming from its checkpoint"),
+        "{stderr}"
+    );
+    assert_eq!(
+        without_wall(&whole, "compare.csv", "compare_table.json"),
+        without_wall(&cut, "compare.csv", "compare_table.json")
+    );
+    assert_eq!(scored_tasks(&whole), scored_tasks(&cut));
+    for s in ["s1", "s2"] {
+        let score =
+            |d: &Path| read(&d.join(format!("runs/maple-r-racos-N2-m4-{s}/test_score.json")));
+        assert_eq!(score(&whole), score(&cut), "{s}");
+    }
+}
+
+fn strs(v: &[String]) -> Vec<&str> {
+    v.iter().map(String::as_str).collect()
+}
