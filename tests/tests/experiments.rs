@@ -341,3 +341,234 @@ fn bench_compare_killed_mid_cell_resumes_to_the_uninterrupted_result() {
 fn strs(v: &[String]) -> Vec<&str> {
     v.iter().map(String::as_str).collect()
 }
+
+#[test]
+fn experiment_q1_writes_curves_of_its_four_methods_and_reruns_as_a_no_op() {
+    let tmp = temp_dir();
+    let out = tmp.path().join("q1");
+    let cfg = config(tmp.path());
+    let args = [
+        "experiment",
+        "q1",
+        "--env",
+        "PointGoal-v0",
+        "--optimizers",
+        "racos,trpo",
+        "--seeds",
+        "1,2",
+        "--train-tasks",
+        "3",
+        "--iterations",
+        "3",
+        "--config",
+        &cfg,
+        "--out",
+        out.to_str().unwrap(),
+        "--json",
+    ];
+    let (stdout, _) = maple_ok(&args);
+    let table: Value = serde_json::from_str(&stdout).unwrap();
+    let rows = table["rows"].as_array().unwrap();
+    let methods: Vec<&str> = rows.iter().map(|r| r["method"].as_str().unwrap()).collect();
+    assert_eq!(
+        methods,
+        [
+            "maple-p", "maple-r", "lstm", "single", "maple-p", "maple-r", "lstm", "single"
+        ]
+    );
+    for f in [
+        "q1.csv",
+        "q1_table.csv",
+        "q1_table.json",
+        "q1_table.md",
+        "q1_iterations.svg",
+        "q1_iterations.png",
+        "q1_env_steps.svg",
+        "q1_env_steps.png",
+    ] {
+        assert!(out.join(f).is_file(), "{f} missing");
+    }
+    let long = csv_rows(&out.join("q1.csv"));
+    assert_eq!(long[0].join(","), LONG_HEADER);
+    let col = |name: &str| long[0].iter().position(|c| c == name).unwrap();
+    // Curve rows carry each run's returns.csv current_return, in order.
+    let run = out.join("runs/maple-r-racos-N2-m3-s2");
+    let returns = csv_rows(&run.join("returns.csv"));
+    let curve: Vec<(String, String, String)> = long[1..]
+        .iter()
+        .filter(|r| {
+            r[col("method")] == "maple-r"
+                && r[col("optimizer")] == "racos"
+                && r[col("seed")] == "2"
+                && r[col("column")] == "current_return"
+        })
+        .map(|r| {
+            (
+                r[col("iteration")].clone(),
+                r[col("env_steps")].clone(),
+                r[col("return")].clone(),
+            )
+        })
+        .collect();
+    let ci = |n: &str| returns[0].iter().position(|c| c == n).unwrap();
+    let expected: Vec<(String, String, String)> = returns[1..]
+        .iter()
+        .map(|r| {
+            (
+                r[ci("iteration")].clone(),
+                r[ci("env_steps")].clone(),
+                r[ci("current_return")].clone(),
+            )
+        })
+        .collect();
+    assert_eq!(curve, expected);
+    assert_eq!(curve.len(), 3);
+    // No test tasks in Q1.
+    assert!(long[1..].iter().all(|r| r[col("column")] != "test_return"));
+    // The figures: one panel per optimizer, titled by it.
+    let svg = read(&out.join("q1_env_steps.svg"));
+    assert!(svg.contains("racos") && svg.contains("trpo"));
+
+    let before = top_files(&out);
+    let (stdout2, _) = maple_ok(&args);
+    assert_eq!(stdout2, stdout);
+    assert_eq!(top_files(&out), before);
+}
+
+#[test]
+fn experiment_q3_sweeps_share_test_tasks_and_a_killed_run_resumes_to_the_same_result() {
+    let tmp = temp_dir();
+    let cfg = config(tmp.path());
+    let args = |out: &Path, iterations: &str, sweeps: &str, depths: &str| -> Vec<String> {
+        [
+            "experiment",
+            "q3",
+            "--sweeps",
+            sweeps,
+            "--env",
+            "PointGoal-v0",
+            "--optimizers",
+            "racos",
+            "--seeds",
+            "1",
+            "--depths",
+            depths,
+            "--task-counts",
+            "2,4",
+            "--train-tasks",
+            "4",
+            "--test-tasks",
+            "3",
+            "--iterations",
+            iterations,
+            "--config",
+            &cfg,
+            "--out",
+            out.to_str().unwrap(),
+        ]
+        .iter()
+        .map(|s| s.to_string())
+        .collect()
+    };
+    // Small: every file, every sweep, the same tasks everywhere, a no-op rerun.
+    let small = tmp.path().join("small");
+    maple_ok(&strs(&args(&small, "3", "depth,grouping,tasks", "1,2")));
+    for f in [
+        "q3.csv",
+        "q3_table.csv",
+        "q3_table.json",
+        "q3_table.md",
+        "test_tasks.csv",
+        "q3_depth.svg",
+        "q3_depth.png",
+        "q3_grouping.svg",
+        "q3_grouping.png",
+        "q3_tasks.svg",
+        "q3_tasks.png",
+    ] {
+        assert!(small.join(f).is_file(), "{f} missing");
+    }
+    let long = csv_rows(&small.join("q3.csv"));
+    assert_eq!(long[0].join(","), LONG_HEADER);
+    let col = |name: &str| long[0].iter().position(|c| c == name).unwrap();
+    let count = |exp: &str, column: &str| {
+        long[1..]
+            .iter()
+            .filter(|r| r[col("experiment")] == exp && r[col("column")] == column)
+            .count()
+    };
+    // depth: 2 N × maple-p/r; grouping: 4 methods; tasks: 2 m × maple-p/r.
+    for (exp, n) in [("q3-depth", 4), ("q3-grouping", 4), ("q3-tasks", 4)] {
+        assert_eq!(count(exp, "train_return"), n, "{exp}");
+        assert_eq!(count(exp, "test_return"), n, "{exp}");
+    }
+    let sweep_values = |exp: &str, c: &str| {
+        let mut v: Vec<String> = long[1..]
+            .iter()
+            .filter(|r| r[col("experiment")] == exp)
+            .map(|r| r[col(c)].clone())
+            .collect();
+        v.dedup();
+        v.sort();
+        v.dedup();
+        v
+    };
+    assert_eq!(sweep_values("q3-depth", "depth"), ["1", "2"]);
+    assert_eq!(sweep_values("q3-tasks", "train_tasks"), ["2", "4"]);
+    // Shared cells ran once: N=2, m=4 maple-p/r serve all three sweeps.
+    assert_eq!(
+        std::fs::read_dir(small.join("runs")).unwrap().count(),
+        2 + 2 + 2 + 1 + 1
+    );
+    let scored = scored_tasks(&small);
+    assert_eq!(scored.len(), 8);
+    assert!(scored.iter().all(|(_, t)| *t == scored[0].1), "{scored:?}");
+    assert_eq!(scored[0].1.as_array().unwrap().len(), 3);
+    let before = top_files(&small);
+    maple_ok(&strs(&args(&small, "3", "depth,grouping,tasks", "1,2")));
+    assert_eq!(top_files(&small), before);
+
+    // Killed inside a cell, then rerun: the uninterrupted result.
+    let whole = tmp.path().join("whole");
+    maple_ok(&strs(&args(&whole, "300", "depth", "1")));
+    let cut = tmp.path().join("cut");
+    let a = args(&cut, "300", "depth", "1");
+    let mut child = maple(&strs(&a))
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::null())
+        .spawn()
+        .unwrap();
+    let second = cut.join("runs/maple-r-racos-N1-m4-s1");
+    let start = Instant::now();
+    loop {
+        let log = std::fs::read_to_string(second.join("log.jsonl")).unwrap_or_default();
+        if log.contains("\"run\":\"group-0\"") && log.lines().count() > 30 {
+            break;
+        }
+        assert!(
+            start.elapsed() < Duration::from_secs(120),
+            "the second cell never reached group training"
+        );
+        if child.try_wait().unwrap().is_some() {
+            panic!("the command finished before it could be killed; make it longer");
+        }
+        std::thread::sleep(Duration::from_millis(5));
+    }
+    child.kill().unwrap(); // SIGKILL
+    child.wait().unwrap();
+    assert!(!second.join("summary.json").exists());
+    let (_, stderr) = maple_ok(&strs(&a));
+    assert!(
+        stderr.contains("maple-p-racos-N1-m4-s1: finished earlier"),
+        "{stderr}"
+    );
+    assert!(
+        stderr.contains("maple-r-racos-N1-m4-s1: resuming from its checkpoint"),
+        "{stderr}"
+    );
+    assert_eq!(
+        without_wall(&whole, "q3.csv", "q3_table.json"),
+        without_wall(&cut, "q3.csv", "q3_table.json")
+    );
+    assert_eq!(scored_tasks(&whole), scored_tasks(&cut));
+}
