@@ -327,11 +327,7 @@ fn q3(a: Q3Args) -> anyhow::Result<ExitCode> {
         let test_of = |d: &CellData| d.test.as_ref().map(|t| t.mean_return);
         let is = |m: MethodName| move |r: &CellResult| r.cell.cfg.method == m;
         let (p, r) = (is(MethodName::MapleP), is(MethodName::MapleR));
-        let maple_series: [(
-            &str,
-            &dyn Fn(&CellResult) -> bool,
-            &dyn Fn(&CellData) -> Option<f64>,
-        ); 4] = [
+        let maple_series: [report::SweepSeries<'_>; 4] = [
             ("maple-p train", &p, &train),
             ("maple-p test", &p, &test_of),
             ("maple-r train", &r, &train),

@@ -408,6 +408,14 @@ pub(crate) fn point_figure(
     )
 }
 
+/// One line of a sweep figure: its name, which cells it takes and the value
+/// it reads from each.
+pub(crate) type SweepSeries<'a> = (
+    &'a str,
+    &'a dyn Fn(&CellResult) -> bool,
+    &'a dyn Fn(&CellData) -> Option<f64>,
+);
+
 /// A sweep: per optimizer, per series name, the mean ± std over seeds of
 /// `value` against `x` (the swept setting).
 pub(crate) fn sweep_figure(
@@ -416,11 +424,7 @@ pub(crate) fn sweep_figure(
     y_label: &str,
     results: &[&CellResult],
     x: impl Fn(&CellResult) -> f64,
-    series: &[(
-        &str,
-        &dyn Fn(&CellResult) -> bool,
-        &dyn Fn(&CellData) -> Option<f64>,
-    )],
+    series: &[SweepSeries<'_>],
 ) -> Figure {
     per_optimizer(title, x_label, y_label, results, |mine| {
         series
