@@ -572,3 +572,56 @@ fn experiment_q3_sweeps_share_test_tasks_and_a_killed_run_resumes_to_the_same_re
     );
     assert_eq!(scored_tasks(&whole), scored_tasks(&cut));
 }
+
+#[test]
+fn bad_settings_are_refused_before_the_output_folder_exists() {
+    let tmp = temp_dir();
+    let out = tmp.path().join("never");
+    let o = out.to_str().unwrap();
+    for (args, says) in [
+        (
+            vec!["--env", "PointGoal-v0", "--seeds", "1,1"],
+            "seed 1 twice",
+        ),
+        (
+            vec!["--env", "PointGoal-v0", "--train-tasks", "0"],
+            "train_tasks must be at least 1",
+        ),
+        (
+            vec!["--env", "PointGoal-v0", "--test-tasks", "0"],
+            "--test-tasks",
+        ),
+        (vec!["--env", "Nope-v0"], "Nope-v0"),
+    ] {
+        let mut a = vec![
+            "bench",
+            "compare",
+            "--env-steps",
+            "10",
+            "--methods",
+            "single",
+            "--optimizers",
+            "cmaes",
+            "--out",
+            o,
+        ];
+        a.extend(args);
+        let (out_, _, stderr) = run(maple(&a));
+        assert!(!out_.status.success(), "{a:?}");
+        assert!(stderr.contains(says), "{a:?}: {stderr}");
+        assert!(!stderr.contains("panicked"), "{stderr}");
+        assert!(!out.exists(), "{a:?} created {}", out.display());
+    }
+    let (o2, _, e) = run(maple(&[
+        "experiment",
+        "q3",
+        "--env",
+        "PointGoal-v0",
+        "--depths",
+        "0",
+        "--out",
+        o,
+    ]));
+    assert!(!o2.status.success() && e.contains("--depths"), "{e}");
+    assert!(!out.exists());
+}

@@ -143,6 +143,7 @@ impl Runner {
             .collect();
         for (c, r) in cells.iter().zip(&refused) {
             if r.is_none() {
+                self.check_settings(c, &registry)?;
                 self.check_existing(c)?;
             }
         }
@@ -170,6 +171,26 @@ impl Runner {
             });
         }
         Ok(results)
+    }
+
+    /// The trainer's own checks of the cell's settings (sizes, tables, the
+    /// task distribution), run before anything is written: building a
+    /// [`Trainer`](maple_core::maple::Trainer) writes nothing.
+    fn check_settings(&self, c: &Cell, registry: &maple_env_host::Registry) -> anyhow::Result<()> {
+        let resolved = c.cfg.resolve()?;
+        let factory = c.cfg.factory(registry)?;
+        let distribution = c.cfg.distribution(factory.spec())?;
+        let make = |seed: u64| resolved.backend.make(seed);
+        maple_core::maple::Trainer::new(
+            resolved.maple.clone(),
+            factory,
+            distribution,
+            &make,
+            &self.runs_dir().join(&c.name),
+            serde_json::Value::Null,
+        )
+        .with_context(|| format!("the settings of cell {}", c.name))?;
+        Ok(())
     }
 
     /// A cell folder that exists must hold a run of the same settings.
