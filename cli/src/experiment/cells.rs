@@ -180,7 +180,9 @@ impl Runner {
         let resolved = c.cfg.resolve()?;
         let factory = c.cfg.factory(registry)?;
         let distribution = c.cfg.distribution(factory.spec())?;
-        let make = |seed: u64| resolved.backend.make(seed);
+        let make = |seed: u64, budget: &maple_core::search::Budget| {
+            resolved.backend.for_budget(budget).make(seed)
+        };
         maple_core::maple::Trainer::new(
             resolved.maple.clone(),
             factory,
