@@ -212,3 +212,38 @@ fn flags_override_the_config_file_and_env_steps_is_applied() {
     assert_eq!(c["cmaes"]["full_max_dim"], 100);
     assert_eq!(c["depth"], 2);
 }
+
+/// `--preset paper` is the paper's setting and runs (here for one iteration on
+/// the toy env, so that a user with a bigger machine can trust it at scale);
+/// flags override the preset.
+#[test]
+fn issue_13_the_paper_preset_trains_for_a_few_iterations() {
+    let tmp = temp_dir();
+    let out = tmp.path().join("paper");
+    let out_s = out.to_str().expect("utf-8 path");
+    let (o, _, stderr) = run(maple(&[
+        "train",
+        "--preset",
+        "paper",
+        "--env",
+        "PointGoal-v0",
+        "--train-tasks",
+        "3",
+        "--iterations",
+        "1",
+        "--seed",
+        "2",
+        "--out",
+        out_s,
+    ]));
+    assert!(o.status.success(), "{stderr}");
+    let cfg = read_json(&out.join("config.json"));
+    assert_eq!(cfg["optimizer"], "trpo");
+    assert_eq!(cfg["policy"], "mlp:64,64");
+    assert_eq!(cfg["depth"], 2);
+    assert_eq!(cfg["train_tasks"], 3, "a flag overrides the preset");
+    assert_eq!(cfg["ddcrp"]["alpha"], 0.05);
+    assert_eq!(cfg["trpo"]["gamma"], 0.99);
+    let returns = std::fs::read_to_string(out.join("returns.csv")).expect("returns.csv");
+    assert!(returns.starts_with("iteration,env_steps,current_return,optimizer_return\n"));
+}

@@ -7,6 +7,11 @@ use std::path::PathBuf;
 /// A flag left out keeps the file's value, or `maple train`'s default.
 #[derive(clap::Args, Debug, Clone)]
 pub struct CellSettings {
+    /// Start every cell from a named set of defaults: paper (TRPO, mlp:64,64,
+    /// γ 0.99, m 40, N 2, T 100) or quick (CMA-ES, linear, m 10, N 2, T 20);
+    /// the file and the flags override it [default: none, `maple train`'s defaults].
+    #[arg(long, value_enum)]
+    pub preset: Option<crate::config::Preset>,
     /// TOML file with any of `maple train`'s settings (docs/CONFIG.md); env,
     /// method, optimizer and seed come from this command [default: none].
     #[arg(long)]
@@ -33,9 +38,11 @@ impl CellSettings {
     /// The base config of every cell, on `env`, with `env_steps` as each
     /// trained policy's budget (None: the file's).
     pub fn base(&self, env: &str, env_steps: Option<u64>) -> anyhow::Result<RunConfig> {
+        let base = self.preset.map_or_else(RunConfig::default, |p| p.config());
         let mut cfg = match &self.config {
+            Some(p) if self.preset.is_some() => RunConfig::load_toml_over(p, &base)?,
             Some(p) => RunConfig::load_toml(p)?,
-            None => RunConfig::default(),
+            None => base,
         };
         cfg.env = env.to_string();
         if let Some(m) = self.train_tasks {
