@@ -43,12 +43,12 @@ pub struct CompletedSearch {
     pub wall_time: f64,
 }
 
-/// The search a checkpoint interrupted.
+/// The search a checkpoint interrupted. Where it stood (iteration, wall
+/// time, evaluations) is the last record of its history; older checkpoints'
+/// `iterations`/`elapsed` fields are ignored when read.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 struct InProgress {
     label: String,
-    iterations: u64,
-    elapsed: f64,
     optimizer: serde_json::Value,
     problem: ProblemState,
     history: Vec<IterRecord>,
@@ -324,18 +324,15 @@ impl Checkpointer for CheckpointSaver<'_, '_> {
         let fail = |detail: String| {
             SearchError::Observer(format!("checkpoint {}: {detail}", self.path.display()))
         };
-        let last = snapshot
-            .history
-            .last()
-            .ok_or_else(|| fail("no iteration to checkpoint".into()))?;
+        if snapshot.history.is_empty() {
+            return Err(fail("no iteration to checkpoint".into()));
+        }
         let problem = snapshot
             .problem
             .and_then(|v| serde_json::from_value(v).ok())
             .ok_or_else(|| fail("the problem state cannot be saved".into()))?;
         self.checkpoint.current = Some(InProgress {
             label: self.label.to_string(),
-            iterations: last.iteration,
-            elapsed: last.wall_time,
             optimizer: snapshot.optimizer,
             problem,
             history: snapshot.history.to_vec(),
