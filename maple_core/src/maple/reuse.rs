@@ -41,7 +41,7 @@ pub fn group_classifier(meta: &MetaPolicy, method: Method) -> GroupClassifier {
 }
 
 /// Reuse a meta-policy on unseen `tasks`. Returns are means over `episodes`
-/// deterministic episodes with seeds from `seed` (label `test-task`, index =
+/// deterministic episodes with seeds from `seed` (label `test-episode`, index =
 /// task); MAPLE-R's prototype episodes use label `reuse-prototypes`. Also
 /// returns the env steps taken.
 pub fn reuse(
@@ -117,7 +117,7 @@ pub fn reuse(
                 &p.normalizer,
                 &features[i..=i],
                 episodes,
-                seed::derive(seed, "test-task", i as u64),
+                seed::derive(seed, "test-episode", i as u64),
             )?;
             Ok((
                 ReuseResult {
