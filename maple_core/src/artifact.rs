@@ -75,7 +75,18 @@ pub enum ArtifactError {
     Corrupt { path: String },
     #[error("{path}: payload does not parse: {detail}")]
     Payload { path: String, detail: String },
+    /// The payload parses but breaks an invariant reuse relies on (a file
+    /// edited and re-checksummed, or written by a faulty build).
+    #[error("{path} is inconsistent: {detail}")]
+    Inconsistent { path: String, detail: String },
 }
+
+/// Largest size of any one dimension (observation, feature, action, layer)
+/// a meta-policy file may declare: far above any real env, and low enough
+/// that a parameter count computed from such sizes cannot overflow.
+pub const MAX_DIM: usize = 1 << 20;
+/// Most hidden layers a stored policy may declare.
+pub const MAX_LAYERS: usize = 64;
 
 #[derive(Serialize, Deserialize)]
 struct Header {
@@ -88,6 +99,21 @@ struct Header {
 /// FNV-1a 64, as hex: cheap, stable, enough to catch corruption (not tampering).
 pub fn checksum(bytes: &[u8]) -> String {
     format!("{:016x}", crate::seed::fnv1a(bytes))
+}
+
+/// A payload with its header line in front (format, version, length, checksum).
+pub fn frame(payload: &[u8]) -> Vec<u8> {
+    let header = Header {
+        format: FORMAT.into(),
+        version: VERSION,
+        payload_bytes: payload.len() as u64,
+        checksum: checksum(payload),
+    };
+    // A struct of strings and integers always serialises.
+    let mut bytes = serde_json::to_vec(&header).unwrap_or_default();
+    bytes.push(b'\n');
+    bytes.extend_from_slice(payload);
+    bytes
 }
 
 /// Write `bytes` to `path` atomically: a temporary file in the same folder,
@@ -116,36 +142,36 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
 impl MetaPolicy {
     /// Save to `path` (atomically).
     pub fn save(&self, path: &Path) -> Result<(), ArtifactError> {
-        let io = |source| ArtifactError::Io {
+        let bytes = self.to_bytes(&path.display().to_string())?;
+        write_atomic(path, &bytes).map_err(|source| ArtifactError::Io {
             path: path.display().to_string(),
             source,
-        };
-        let payload = serde_json::to_vec(self).map_err(|e| ArtifactError::Payload {
-            path: path.display().to_string(),
-            detail: e.to_string(),
-        })?;
-        let header = Header {
-            format: FORMAT.into(),
-            version: VERSION,
-            payload_bytes: payload.len() as u64,
-            checksum: checksum(&payload),
-        };
-        let mut bytes = serde_json::to_vec(&header).map_err(|e| ArtifactError::Payload {
-            path: path.display().to_string(),
-            detail: e.to_string(),
-        })?;
-        bytes.push(b'\n');
-        bytes.extend_from_slice(&payload);
-        write_atomic(path, &bytes).map_err(io)
+        })
     }
 
-    /// Load from `path`, checking format, version, length and checksum.
+    /// The file's bytes: header line, then payload (`path` names the file in errors).
+    pub fn to_bytes(&self, path: &str) -> Result<Vec<u8>, ArtifactError> {
+        let payload = serde_json::to_vec(self).map_err(|e| ArtifactError::Payload {
+            path: path.to_string(),
+            detail: e.to_string(),
+        })?;
+        Ok(frame(&payload))
+    }
+
+    /// Load from `path`, checking format, version, length, checksum and
+    /// every invariant reuse relies on ([`MetaPolicy::check`]).
     pub fn load(path: &Path) -> Result<Self, ArtifactError> {
         let p = path.display().to_string();
         let bytes = std::fs::read(path).map_err(|source| ArtifactError::Io {
             path: p.clone(),
             source,
         })?;
+        Self::from_bytes(&bytes, &p)
+    }
+
+    /// [`MetaPolicy::load`] on bytes already read (`path` names them in errors).
+    pub fn from_bytes(bytes: &[u8], path: &str) -> Result<Self, ArtifactError> {
+        let p = path.to_string();
         let nl =
             bytes
                 .iter()
@@ -182,11 +208,178 @@ impl MetaPolicy {
         if payload.len() as u64 != header.payload_bytes || checksum(payload) != header.checksum {
             return Err(ArtifactError::Corrupt { path: p });
         }
-        serde_json::from_slice(payload).map_err(|e| ArtifactError::Payload {
-            path: p,
+        let meta: MetaPolicy = serde_json::from_slice(payload).map_err(|e| ArtifactError::Payload {
+            path: p.clone(),
             detail: e.to_string(),
-        })
+        })?;
+        meta.check()
+            .map_err(|detail| ArtifactError::Inconsistent { path: p, detail })?;
+        Ok(meta)
     }
+
+    /// Check every invariant reuse relies on, so that a file that parses
+    /// cannot make reuse index out of bounds: sizes within [`MAX_DIM`], each
+    /// parameter vector as long as its policy needs, each normaliser as wide
+    /// as its observations, training tasks of the distribution's dimension,
+    /// groups below K, a policy per group, prototypes for MAPLE-R, and a
+    /// classifier that reads features of the length reuse computes.
+    pub fn check(&self) -> Result<(), String> {
+        let method = crate::maple::Method::from_name(&self.method)
+            .ok_or_else(|| format!("unknown method `{}`", self.method))?;
+        let dim = self.distribution.dim();
+        check_distribution(&self.distribution)?;
+        if self.policies.is_empty() {
+            return Err("the meta-policy holds no policy".into());
+        }
+        if self.k == 0 || self.k > self.policies.len().max(1) {
+            return Err(format!(
+                "K = {} but the file holds {} policies",
+                self.k,
+                self.policies.len()
+            ));
+        }
+        for (i, t) in self.train_tasks.iter().enumerate() {
+            if t.len() != dim || t.iter().any(|v| !v.is_finite()) {
+                return Err(format!(
+                    "training task {i} has {} values (finite expected), the distribution {dim}",
+                    t.len()
+                ));
+            }
+        }
+        if !self.groups.is_empty() && self.groups.len() != self.train_tasks.len() {
+            return Err(format!(
+                "{} group labels for {} training tasks",
+                self.groups.len(),
+                self.train_tasks.len()
+            ));
+        }
+        if let Some(g) = self.groups.iter().find(|&&g| g >= self.k) {
+            return Err(format!("group {g} is not below K = {}", self.k));
+        }
+        if !(1..=10_000).contains(&self.eval_episodes) {
+            return Err(format!(
+                "eval_episodes = {} is outside 1..=10000",
+                self.eval_episodes
+            ));
+        }
+        for (what, list) in [("policy", &self.policies), ("prototype", &self.prototypes)] {
+            for (i, p) in list.iter().enumerate() {
+                check_trained(p).map_err(|e| format!("{what} {i}: {e}"))?;
+            }
+        }
+        let first = &self.policies[0].policy;
+        if let Some((i, _)) = self
+            .policies
+            .iter()
+            .chain(&self.prototypes)
+            .enumerate()
+            .find(|(_, p)| (p.policy.obs_dim, p.policy.act_dim) != (first.obs_dim, first.act_dim))
+        {
+            return Err(format!(
+                "policy {i} is for other observation or action sizes than policy 0"
+            ));
+        }
+        // The feature each policy takes, and what Ψ reads, as reuse computes them.
+        let feature = match method {
+            crate::maple::Method::MapleP | crate::maple::Method::NogroupingP => dim,
+            crate::maple::Method::MapleR | crate::maple::Method::NogroupingR => {
+                if self.prototypes.is_empty() {
+                    return Err(format!("{} needs prototypes; the file has none", self.method));
+                }
+                self.prototypes.len()
+            }
+            _ => 0,
+        };
+        if let Some(i) = self.policies.iter().position(|p| p.policy.feature_dim != feature) {
+            return Err(format!(
+                "policy {i} takes a task feature of {} values, {} computes {feature}",
+                self.policies[i].policy.feature_dim, self.method
+            ));
+        }
+        if method == crate::maple::Method::Single && self.train_tasks.len() != self.policies.len() {
+            return Err(format!(
+                "single holds {} policies for {} training tasks",
+                self.policies.len(),
+                self.train_tasks.len()
+            ));
+        }
+        if let Some(forest) = &self.classifier
+            && method != crate::maple::Method::Single
+        {
+            if forest.n_features() != feature {
+                return Err(format!(
+                    "the classifier reads {} features, {} computes {feature}",
+                    forest.n_features(),
+                    self.method
+                ));
+            }
+            if forest.n_classes() > self.policies.len() {
+                return Err(format!(
+                    "the classifier predicts {} groups, the file holds {} policies",
+                    forest.n_classes(),
+                    self.policies.len()
+                ));
+            }
+        }
+        Ok(())
+    }
+}
+
+/// A distribution read from a file: bounds finite with low <= high, and every
+/// ordered pair inside it (sampling indexes by the pair).
+fn check_distribution(d: &TaskDistribution) -> Result<(), String> {
+    for p in &d.params {
+        if !(p.low.is_finite() && p.high.is_finite() && p.low <= p.high) {
+            return Err(format!(
+                "task parameter `{}` has bounds [{}, {}]",
+                p.name, p.low, p.high
+            ));
+        }
+    }
+    if let Some(&(a, b)) = d.ordered.iter().find(|&&(a, b)| a >= d.dim() || b >= d.dim()) {
+        return Err(format!(
+            "ordered pair ({a}, {b}) is outside the {} task parameters",
+            d.dim()
+        ));
+    }
+    Ok(())
+}
+
+/// One stored policy: sizes bounded, parameters finite and as many as the
+/// network needs, the normaliser as wide as the observation.
+fn check_trained(p: &TrainedPolicy) -> Result<(), String> {
+    use crate::policy::PolicyArch;
+    let net = &p.policy;
+    let hidden: &[usize] = match &net.arch {
+        PolicyArch::Linear => &[],
+        PolicyArch::Mlp { hidden } => hidden,
+        PolicyArch::Lstm { hidden } => std::slice::from_ref(hidden),
+    };
+    if hidden.len() > MAX_LAYERS
+        || [net.obs_dim, net.feature_dim, net.act_dim]
+            .iter()
+            .chain(hidden)
+            .any(|&d| d > MAX_DIM)
+        || net.act_dim == 0
+        || hidden.contains(&0)
+    {
+        return Err(format!(
+            "sizes (obs {}, feature {}, act {}, hidden {hidden:?}) are zero or beyond {MAX_DIM} (or more than {MAX_LAYERS} layers)",
+            net.obs_dim, net.feature_dim, net.act_dim
+        ));
+    }
+    // Cannot overflow: at most 64 layers of products of two sizes <= 2^21.
+    net.check_params(&p.params).map_err(|e| e.to_string())?;
+    if p.params.iter().any(|v| !v.is_finite()) {
+        return Err("a parameter is not finite".into());
+    }
+    if p.normalizer.consistent_dim() != Some(net.obs_dim) {
+        return Err(format!(
+            "the observation normaliser does not have {} coordinates",
+            net.obs_dim
+        ));
+    }
+    Ok(())
 }
 
 #[cfg(test)]
@@ -262,5 +455,108 @@ mod tests {
         ));
         std::fs::create_dir_all(&d).unwrap();
         d
+    }
+
+    /// Issue 10: a file edited and re-checksummed (a parameter vector of the
+    /// wrong length, a normaliser of the wrong width, a group beyond K, ...)
+    /// is refused at load, naming what is wrong, before reuse can index past it.
+    #[test]
+    fn issue_10_a_rechecksummed_inconsistent_file_is_refused() {
+        let edits: [(&str, fn(&mut MetaPolicy)); 8] = [
+            ("parameters", |m| {
+                m.policies[0].params.pop();
+            }),
+            ("normaliser", |m| m.policies[0].normalizer = ObsNormalizer::new(5, true)),
+            ("group 3", |m| m.groups[0] = 3),
+            ("K = 4", |m| m.k = 4),
+            ("training task 0", |m| m.train_tasks[0].push(1.0)),
+            ("task feature", |m| {
+                let p = &mut m.policies[0];
+                p.policy.feature_dim = 2;
+                p.params = vec![0.1; p.policy.n_params()];
+            }),
+            ("no policy", |m| m.policies.clear()),
+            ("sizes", |m| m.policies[0].policy.obs_dim = usize::MAX / 2),
+        ];
+        for (needle, edit) in edits {
+            let mut m = sample();
+            edit(&mut m);
+            let bytes = m.to_bytes("f").unwrap();
+            let e = MetaPolicy::from_bytes(&bytes, "f").unwrap_err().to_string();
+            assert!(e.contains("inconsistent") && e.contains(needle), "{needle}: {e}");
+        }
+        let ok = sample().to_bytes("f").unwrap();
+        assert_eq!(MetaPolicy::from_bytes(&ok, "f").unwrap(), sample());
+    }
+
+    mod props {
+        use super::*;
+        use proptest::prelude::*;
+
+        /// The payload of the sample as JSON, with one value somewhere in it
+        /// replaced by `new` (`pick` chooses which, over a walk of the tree).
+        fn mutate(v: &mut serde_json::Value, pick: &mut usize, new: &serde_json::Value) -> bool {
+            if *pick == 0 {
+                *v = new.clone();
+                return true;
+            }
+            *pick -= 1;
+            match v {
+                serde_json::Value::Object(o) => o.values_mut().any(|c| mutate(c, pick, new)),
+                serde_json::Value::Array(a) => a.iter_mut().any(|c| mutate(c, pick, new)),
+                _ => false,
+            }
+        }
+
+        fn json_value() -> impl Strategy<Value = serde_json::Value> {
+            prop_oneof![
+                Just(serde_json::Value::Null),
+                any::<bool>().prop_map(Into::into),
+                any::<u64>().prop_map(Into::into),
+                any::<i64>().prop_map(Into::into),
+                (-1e9f64..1e9).prop_map(Into::into),
+                "[a-z_-]{0,8}".prop_map(Into::into),
+                prop::collection::vec(0u64..5, 0..4).prop_map(Into::into),
+                Just(serde_json::json!({})),
+            ]
+        }
+
+        proptest! {
+            #![proptest_config(ProptestConfig::with_cases(256))]
+
+            /// Any bytes: an error, never a panic.
+            #[test]
+            fn arbitrary_bytes_are_refused_without_panic(bytes in prop::collection::vec(any::<u8>(), 0..512)) {
+                prop_assert!(MetaPolicy::from_bytes(&bytes, "f").is_err());
+            }
+
+            /// The real file damaged in place (a byte changed, a tail cut):
+            /// refused with the file's name, never a panic.
+            #[test]
+            fn damaged_files_are_refused_by_name(at in any::<prop::sample::Index>(), byte in any::<u8>(), cut in any::<bool>()) {
+                let mut bytes = sample().to_bytes("meta.json").unwrap();
+                let i = at.index(bytes.len());
+                if cut { bytes.truncate(i) } else if bytes[i] != byte { bytes[i] = byte } else { return Ok(()) }
+                let e = MetaPolicy::from_bytes(&bytes, "meta.json").unwrap_err().to_string();
+                prop_assert!(e.contains("meta.json"), "{}", e);
+            }
+
+            /// Any one value of the payload replaced and the file re-checksummed:
+            /// loaded only if every invariant holds, else refused; never a panic.
+            #[test]
+            fn rechecksummed_edits_load_only_when_consistent(pick in 0usize..200, new in json_value()) {
+                let mut v = serde_json::to_value(sample()).unwrap();
+                let mut p = pick;
+                prop_assume!(mutate(&mut v, &mut p, &new));
+                let bytes = frame(&serde_json::to_vec(&v).unwrap());
+                match MetaPolicy::from_bytes(&bytes, "f") {
+                    Ok(m) => prop_assert!(m.check().is_ok()),
+                    Err(e) => {
+                        let e = e.to_string();
+                        prop_assert!(e.starts_with("f ") || e.starts_with("f:"), "{}", e);
+                    }
+                }
+            }
+        }
     }
 }

@@ -87,6 +87,14 @@ impl ObsNormalizer {
         }
     }
 
+    /// The number of coordinates, if every vector inside agrees on it (a
+    /// normaliser read from a file may not: `apply` would index past one).
+    pub fn consistent_dim(&self) -> Option<usize> {
+        let d = self.mean.len();
+        (self.inv_std.len() == d && self.stats.mean.len() == d && self.stats.m2.len() == d)
+            .then_some(d)
+    }
+
     /// Fold an iteration's statistics in and refreeze μ and 1/σ.
     pub fn update(&mut self, batch: &RunningStats) {
         if !self.enabled {
