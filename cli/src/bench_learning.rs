@@ -71,10 +71,7 @@ pub fn run(a: BenchLearningArgs) -> anyhow::Result<ExitCode> {
     let seeds = &a.seeds;
     std::fs::create_dir_all(&a.out)
         .with_context(|| format!("cannot create {}", a.out.display()))?;
-    let pool = rayon::ThreadPoolBuilder::new()
-        .num_threads(a.threads)
-        .build()
-        .context("cannot start worker threads")?;
+    let pool = crate::limits::thread_pool("--threads", a.threads)?;
     let mut csv = CsvFile::new([
         "optimizer",
         "seed",

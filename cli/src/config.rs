@@ -281,13 +281,23 @@ impl RunConfig {
     pub fn load_toml(path: &Path) -> anyhow::Result<Self> {
         let text = std::fs::read_to_string(path)
             .with_context(|| format!("cannot read config {}", path.display()))?;
-        toml::from_str(&text).map_err(|e| {
+        Self::from_toml_str(&text).map_err(|e| anyhow::anyhow!("config {} {e}", path.display()))
+    }
+
+    /// Parse TOML text: non-finite numbers (`nan`, `inf`) are refused naming
+    /// their key, then unknown keys are refused and missing keys defaulted.
+    /// The error reads after the file name (`is malformed: ...`).
+    pub fn from_toml_str(text: &str) -> anyhow::Result<Self> {
+        let table: toml::Table =
+            toml::from_str(text).map_err(|e| anyhow::anyhow!("is malformed: {e}"))?;
+        refuse_non_finite(&table)?;
+        toml::from_str(text).map_err(|e| {
             let hint = if e.message().contains("unknown field `seed`") {
                 " (an optimizer's seed derives from the run's seed: set `seed` at the top level)"
             } else {
                 ""
             };
-            anyhow::anyhow!("config {} is malformed{hint}: {e}", path.display())
+            anyhow::anyhow!("is malformed{hint}: {e}")
         })
     }
 
@@ -299,6 +309,7 @@ impl RunConfig {
             .with_context(|| format!("cannot read config {}", path.display()))?;
         let file: toml::Table = toml::from_str(&text)
             .map_err(|e| anyhow::anyhow!("config {} is malformed: {e}", path.display()))?;
+        refuse_non_finite(&file).map_err(|e| anyhow::anyhow!("config {} {e}", path.display()))?;
         let mut merged = serde_json::to_value(base)?;
         merge(&mut merged, serde_json::to_value(file)?);
         serde_json::from_value(merged)
@@ -323,9 +334,19 @@ impl RunConfig {
                 self.optimizer
             );
         }
-        if self.checkpoint_secs.is_nan() || self.checkpoint_secs < 0.0 {
-            bail!("checkpoint_secs must be a number >= 0");
+        if !(self.checkpoint_secs.is_finite() && self.checkpoint_secs >= 0.0) {
+            bail!(
+                "checkpoint_secs must be a finite number >= 0, got {}",
+                self.checkpoint_secs
+            );
         }
+        if !(self.problem.param_bound.is_finite() && self.problem.param_bound > 0.0) {
+            bail!(
+                "problem.param_bound must be a finite number > 0, got {}",
+                self.problem.param_bound
+            );
+        }
+        self.check_sizes()?;
         Ok(Resolved {
             maple: MapleConfig {
                 method,
@@ -347,11 +368,92 @@ impl RunConfig {
         })
     }
 
-    /// The env factory, with the user-defined distribution passed to the plugin.
+    /// Every size of the run against its limit ([`crate::limits`]), before
+    /// anything is allocated. The policy's parameter count needs the env's
+    /// sizes and is checked by [`RunConfig::factory`].
+    fn check_sizes(&self) -> anyhow::Result<()> {
+        use crate::limits::*;
+        check_threads("threads", self.threads)?;
+        check_range("train_tasks", self.train_tasks, TRAIN_TASKS)?;
+        if Method::from(self.method) != Method::Untrained {
+            check_range("iterations", self.iterations, ITERATIONS)?;
+        }
+        // Methods without trails ignore depth, but its upper limit holds for all.
+        let trails = matches!(
+            self.method,
+            MethodName::MapleP | MethodName::MapleR | MethodName::NogroupingP | MethodName::NogroupingR
+        );
+        check_range("depth", self.depth.max(u64::from(!trails)), ITERATIONS)?;
+        check_range("eval_episodes", self.eval_episodes, EPISODES)?;
+        check_range(
+            "problem.episodes_per_task",
+            self.problem.episodes_per_task,
+            EPISODES,
+        )?;
+        check_range(
+            "problem.n_envs",
+            self.problem.n_envs,
+            1..=maple_core::problem::MAX_PARALLEL_EPISODES,
+        )?;
+        check_range("kmeans_restarts", self.kmeans_restarts, KMEANS_RESTARTS)?;
+        check_range("ddcrp.samples", self.ddcrp.samples, DDCRP_SAMPLES)?;
+        check_range("forest.n_trees", self.forest.n_trees, FOREST_TREES)?;
+        check_policy_shape("policy", &self.policy.0)?;
+        if Method::from(self.method) == Method::Lstm {
+            check_range("lstm_hidden", self.lstm_hidden, 1..=HIDDEN_UNITS)?;
+        }
+        Ok(())
+    }
+
+    /// The length of the task feature a policy of this run takes beside the
+    /// observation (MAPLE-P: τ̂; MAPLE-R: one return per prototype).
+    fn feature_dim(&self, task_dim: usize) -> usize {
+        match Method::from(self.method) {
+            Method::MapleP | Method::NogroupingP => task_dim,
+            Method::MapleR | Method::NogroupingR => self.train_tasks,
+            _ => 0,
+        }
+    }
+
+    /// The env factory, with the user-defined distribution passed to the
+    /// plugin, checked against this config: the `[[task_params]]` entries
+    /// (finite bounds, low <= high, distinct non-empty names), the plugin's
+    /// acceptance of them (one instance is made at a task drawn from them, so
+    /// the plugin's own ranges, e.g. the MuJoCo plugin's physical ones, are
+    /// checked now and not at the first rollout), and the policy's parameter
+    /// count for the env's sizes.
     pub fn factory(&self, registry: &Registry) -> anyhow::Result<Arc<dyn EnvFactory>> {
+        let factory = self.unchecked_factory(registry)?;
+        let spec = factory.spec();
+        let feature = self.feature_dim(spec.task_params.len());
+        let arch = match Method::from(self.method) {
+            Method::Lstm => PolicyArch::Lstm {
+                hidden: self.lstm_hidden,
+            },
+            _ => self.policy.0.clone(),
+        };
+        crate::limits::check_policy_params(
+            &format!("policy {}", PolicyName(arch.clone())),
+            &arch,
+            spec.obs_dim.saturating_add(feature),
+            spec.act_dim,
+        )?;
+        if self.task_params.is_some() {
+            let probe = TaskDistribution::from_params(spec.task_params.clone())?
+                .sample(&mut maple_core::seed::rng(0, "task-params-probe", 0))?;
+            factory
+                .make(&probe)
+                .map(drop)
+                .with_context(|| format!("env {} refuses the [[task_params]] of the config", self.env))?;
+        }
+        Ok(factory)
+    }
+
+    fn unchecked_factory(&self, registry: &Registry) -> anyhow::Result<Arc<dyn EnvFactory>> {
         match &self.task_params {
             None => Ok(registry.factory(&self.env)?),
             Some(entries) => {
+                check_task_params(entries)?;
                 let base = registry.factory(&self.env)?.spec().clone();
                 let spec = EnvSpec {
                     task_params: entries
@@ -376,6 +478,53 @@ impl RunConfig {
     pub fn distribution(&self, spec: &EnvSpec) -> anyhow::Result<TaskDistribution> {
         Ok(TaskDistribution::from_params(spec.task_params.clone())?)
     }
+}
+
+/// Refuse any `nan` or `inf` in a TOML document, naming its key (`trpo.gamma`,
+/// `task_params[1].low`): a non-finite setting has no meaning, and JSON
+/// (the run folder's `config.json`) cannot hold one.
+fn refuse_non_finite(table: &toml::Table) -> anyhow::Result<()> {
+    fn walk(value: &toml::Value, key: &str) -> anyhow::Result<()> {
+        match value {
+            toml::Value::Float(x) if !x.is_finite() => {
+                bail!("is refused: `{key}` = {x} is not a finite number")
+            }
+            toml::Value::Table(t) => t
+                .iter()
+                .try_for_each(|(k, v)| walk(v, &format!("{key}.{k}"))),
+            toml::Value::Array(a) => a
+                .iter()
+                .enumerate()
+                .try_for_each(|(i, v)| walk(v, &format!("{key}[{i}]"))),
+            _ => Ok(()),
+        }
+    }
+    table.iter().try_for_each(|(k, v)| walk(v, k))
+}
+
+/// The checks every `[[task_params]]` entry passes whatever the plugin.
+fn check_task_params(entries: &[TaskParamEntry]) -> anyhow::Result<()> {
+    if entries.is_empty() {
+        bail!("[[task_params]] is empty: leave it out to use the env's own task parameters");
+    }
+    let mut seen = std::collections::HashSet::new();
+    for (i, e) in entries.iter().enumerate() {
+        if e.name.is_empty() || e.name.contains('\0') {
+            bail!("task_params[{i}]: the name {:?} is empty or contains NUL", e.name);
+        }
+        if !seen.insert(e.name.as_str()) {
+            bail!("task_params[{i}]: `{}` is declared twice", e.name);
+        }
+        if !(e.low.is_finite() && e.high.is_finite() && e.low <= e.high) {
+            bail!(
+                "task_params[{i}] `{}`: bounds [{}, {}] must be finite with low <= high",
+                e.name,
+                e.low,
+                e.high
+            );
+        }
+    }
+    Ok(())
 }
 
 #[cfg(test)]
@@ -492,5 +641,253 @@ mod tests {
         }
         let back: RunConfig = serde_json::from_value(old).unwrap();
         assert_eq!(back, c);
+    }
+
+    /// Every object inside `v` (the top level too), as a path of keys.
+    fn object_paths(v: &serde_json::Value, path: Vec<String>, out: &mut Vec<Vec<String>>) {
+        if let Some(o) = v.as_object() {
+            out.push(path.clone());
+            for (k, child) in o {
+                let mut p = path.clone();
+                p.push(k.clone());
+                object_paths(child, p, out);
+            }
+        }
+    }
+
+    fn at<'v>(v: &'v mut serde_json::Value, path: &[String]) -> &'v mut serde_json::Value {
+        path.iter().fold(v, |v, k| &mut v[k.as_str()])
+    }
+
+    /// JSON without nulls (TOML has none: a missing key is the null).
+    fn strip_nulls(v: &mut serde_json::Value) {
+        if let Some(o) = v.as_object_mut() {
+            o.retain(|_, x| !x.is_null());
+            o.values_mut().for_each(strip_nulls);
+        } else if let Some(a) = v.as_array_mut() {
+            a.iter_mut().for_each(strip_nulls);
+        }
+    }
+
+    fn toml_text(v: &serde_json::Value) -> String {
+        let mut v = v.clone();
+        strip_nulls(&mut v);
+        toml::to_string(&v).expect("JSON without nulls is TOML")
+    }
+
+    fn defaults_json() -> serde_json::Value {
+        serde_json::to_value(RunConfig::default()).unwrap()
+    }
+
+    /// Issue 10: at every level of every table (nested enum tables too), an
+    /// unknown key is refused by name, and each top-level table may be
+    /// partial: any one key left out takes its default.
+    #[test]
+    fn issue_10_every_table_refuses_unknown_keys_and_defaults_missing_ones() {
+        let defaults = defaults_json();
+        let mut paths = Vec::new();
+        object_paths(&defaults, Vec::new(), &mut paths);
+        assert!(paths.len() > 7, "the top level and the six tables at least");
+        for path in &paths {
+            let mut v = defaults.clone();
+            at(&mut v, path)["bogus_key"] = 1.into();
+            let e = RunConfig::from_toml_str(&toml_text(&v))
+                .expect_err(&format!("bogus_key in {path:?}"))
+                .to_string();
+            assert!(e.contains("bogus_key"), "{path:?}: {e}");
+        }
+        assert_eq!(
+            RunConfig::from_toml_str(&toml_text(&defaults)).unwrap(),
+            RunConfig::default()
+        );
+        for (table, value) in defaults.as_object().unwrap() {
+            let Some(obj) = value.as_object() else { continue };
+            let empty = RunConfig::from_toml_str(&format!("[{table}]\n")).unwrap();
+            assert_eq!(empty, RunConfig::default(), "an empty [{table}]");
+            for key in obj.keys() {
+                let mut v = defaults.clone();
+                v[table.as_str()].as_object_mut().unwrap().remove(key);
+                let c = RunConfig::from_toml_str(&toml_text(&v))
+                    .unwrap_or_else(|e| panic!("[{table}] without {key}: {e}"));
+                assert_eq!(c, RunConfig::default(), "[{table}] without {key}");
+            }
+        }
+    }
+
+    /// Every float in `v` as a path (the keys whose values may be NaN).
+    fn float_paths(v: &serde_json::Value, path: Vec<String>, out: &mut Vec<Vec<String>>) {
+        match v {
+            serde_json::Value::Number(n) if n.is_f64() => out.push(path),
+            serde_json::Value::Object(o) => {
+                for (k, child) in o {
+                    let mut p = path.clone();
+                    p.push(k.clone());
+                    float_paths(child, p, out);
+                }
+            }
+            _ => {}
+        }
+    }
+
+    /// Issue 10: a NaN or an infinity anywhere is refused when the file is
+    /// read, naming the key; none reaches `config.json` as `null`.
+    #[test]
+    fn issue_10_non_finite_numbers_are_refused_naming_the_key() {
+        let defaults = defaults_json();
+        let mut floats = Vec::new();
+        float_paths(&defaults, Vec::new(), &mut floats);
+        assert!(floats.len() >= 10, "{floats:?}");
+        for path in &floats {
+            for bad in [f64::NAN, f64::INFINITY, f64::NEG_INFINITY] {
+                let mut v = defaults.clone();
+                strip_nulls(&mut v);
+                let mut t: toml::Value = toml::Value::try_from(&v).unwrap();
+                let slot = path.iter().fold(&mut t, |t, k| &mut t[k.as_str()]);
+                *slot = toml::Value::Float(bad);
+                let text = toml::to_string(&t).unwrap();
+                let key = path.join(".");
+                let e = RunConfig::from_toml_str(&text).expect_err(&text).to_string();
+                assert!(
+                    e.contains(&format!("`{key}`")) && e.contains("not a finite number"),
+                    "{key} = {bad}: {e}"
+                );
+            }
+        }
+        let e = RunConfig::from_toml_str(
+            "[[task_params]]\nname = \"a\"\nlow = 0.0\nhigh = nan\n",
+        )
+        .unwrap_err()
+        .to_string();
+        assert!(e.contains("`task_params[0].high`"), "{e}");
+    }
+
+    /// Issue 10: every size has a limit, checked at resolve with the limit in
+    /// the message; the limits leave the presets and the defaults valid.
+    #[test]
+    fn issue_10_sizes_beyond_their_limits_are_refused_with_the_limit() {
+        let threads = crate::limits::max_threads() + 1;
+        for (text, needles) in [
+            (format!("threads = {threads}"), vec!["threads", "per core"]),
+            ("train_tasks = 1000000".into(), vec!["train_tasks", "at most 1000"]),
+            ("iterations = 0".into(), vec!["iterations", "at least 1"]),
+            ("iterations = 100000000000".into(), vec!["iterations", "at most 1000000"]),
+            ("depth = 0".into(), vec!["depth", "at least 1"]),
+            ("eval_episodes = 99999999".into(), vec!["eval_episodes", "10000"]),
+            ("kmeans_restarts = 0".into(), vec!["kmeans_restarts", "at least 1"]),
+            ("policy = \"mlp:64,10000000\"".into(), vec!["hidden layer", "4096"]),
+            ("method = \"lstm\"\nlstm_hidden = 1000000".into(), vec!["lstm_hidden", "4096"]),
+            ("[problem]\nepisodes_per_task = 100000".into(), vec!["episodes_per_task", "10000"]),
+            ("[problem]\nn_envs = 0".into(), vec!["n_envs", "1024"]),
+            ("[problem]\nparam_bound = 0.0".into(), vec!["param_bound", "> 0"]),
+            ("[ddcrp]\nsamples = 100000000".into(), vec!["ddcrp.samples", "1000000"]),
+            ("[forest]\nn_trees = 100000000".into(), vec!["forest.n_trees", "10000"]),
+        ] {
+            let c = RunConfig::from_toml_str(&text).unwrap();
+            let e = c.resolve().err().unwrap_or_else(|| panic!("{text} resolved")).to_string();
+            for n in needles {
+                assert!(e.contains(n), "{text}: {e}");
+            }
+        }
+        // The untrained method does no iteration: 0 is its natural setting.
+        let c = RunConfig::from_toml_str("method = \"none\"\niterations = 0").unwrap();
+        assert!(c.resolve().is_ok());
+        let c = RunConfig::from_toml_str("method = \"single\"\ndepth = 0").unwrap();
+        assert!(c.resolve().is_ok(), "single has no trails");
+        RunConfig::default().resolve().unwrap();
+    }
+
+    mod props {
+        use super::*;
+        use proptest::prelude::*;
+
+        /// A TOML value of any kind, with the numbers that break things.
+        fn toml_value() -> impl Strategy<Value = toml::Value> {
+            prop_oneof![
+                any::<i64>().prop_map(toml::Value::Integer),
+                prop_oneof![
+                    any::<f64>(),
+                    Just(f64::NAN),
+                    Just(f64::INFINITY),
+                    -10.0f64..10.0
+                ]
+                .prop_map(toml::Value::Float),
+                any::<bool>().prop_map(toml::Value::Boolean),
+                "[a-z:0-9,_-]{0,12}".prop_map(toml::Value::String),
+                prop::collection::vec(0i64..100_000, 0..3)
+                    .prop_map(|v| toml::Value::Array(v.into_iter().map(Into::into).collect())),
+            ]
+        }
+
+        /// Every key path of the defaults (`trpo.gamma`, `ddcrp.samples`, ...).
+        fn key_paths() -> Vec<Vec<String>> {
+            fn walk(v: &serde_json::Value, path: Vec<String>, out: &mut Vec<Vec<String>>) {
+                match v.as_object() {
+                    Some(o) => o.iter().for_each(|(k, c)| {
+                        let mut p = path.clone();
+                        p.push(k.clone());
+                        walk(c, p, out);
+                    }),
+                    None => out.push(path),
+                }
+            }
+            let mut out = Vec::new();
+            walk(&defaults_json(), Vec::new(), &mut out);
+            out
+        }
+
+        proptest! {
+            #![proptest_config(ProptestConfig::with_cases(256))]
+
+            /// Any text: a config or an error, never a panic.
+            #[test]
+            fn any_text_is_a_config_or_an_error(text in "\\PC{0,300}") {
+                if let Ok(c) = RunConfig::from_toml_str(&text) {
+                    let _ = c.resolve();
+                }
+            }
+
+            /// Real keys set to values of any kind: parsed and resolved, or
+            /// refused with a message naming the key; a config that resolves
+            /// writes a config.json that reads back equal (no null from a NaN).
+            #[test]
+            fn any_values_of_real_keys_resolve_or_are_refused_by_name(
+                picks in prop::collection::vec((any::<prop::sample::Index>(), toml_value()), 1..4)
+            ) {
+                let paths = key_paths();
+                let mut doc = toml::Table::new();
+                let mut named = Vec::new();
+                for (at, value) in picks {
+                    let path = &paths[at.index(paths.len())];
+                    let (last, tables) = path.split_last().unwrap();
+                    let mut t = &mut doc;
+                    for k in tables {
+                        t = t.entry(k.clone())
+                            .or_insert_with(|| toml::Value::Table(toml::Table::new()))
+                            .as_table_mut()
+                            .unwrap();
+                    }
+                    t.insert(last.clone(), value);
+                    named.push(last.clone());
+                }
+                let text = toml::to_string(&doc).unwrap();
+                match RunConfig::from_toml_str(&text) {
+                    Ok(c) => {
+                        if c.resolve().is_ok() {
+                            // A NaN written as null would not read back.
+                            let json = serde_json::to_string(&c).unwrap();
+                            let back: Result<RunConfig, _> = serde_json::from_str(&json);
+                            prop_assert_eq!(back.ok(), Some(c), "{}", json);
+                        }
+                    }
+                    Err(e) => {
+                        let e = e.to_string();
+                        prop_assert!(
+                            named.iter().any(|k| e.contains(k.as_str())) || e.contains("invalid"),
+                            "{}: {}", text, e
+                        );
+                    }
+                }
+            }
+        }
     }
 }

@@ -3,6 +3,22 @@
 use clap::{CommandFactory, FromArgMatches, Parser, Subcommand};
 use std::process::ExitCode;
 
+/// Every `println!`/`print!` of this crate goes through [`stdout::write`], so
+/// that a closed or full stdout never reaches std's panic ("failed printing to
+/// stdout"). Defined before the modules, so the textual scope of these macros
+/// shadows std's in all of them, including code written later.
+macro_rules! println {
+    () => { $crate::stdout::write(format_args!("\n")) };
+    ($($arg:tt)*) => { $crate::stdout::write(format_args!("{}\n", format_args!($($arg)*))) };
+}
+macro_rules! print {
+    ($($arg:tt)*) => { $crate::stdout::write(format_args!($($arg)*)) };
+}
+/// Diagnostics go to stderr; a closed stderr loses them but ends nothing.
+macro_rules! eprintln {
+    ($($arg:tt)*) => { $crate::stdout::diagnostic(format_args!("{}\n", format_args!($($arg)*))) };
+}
+
 mod bench;
 mod bench_compare;
 mod bench_envs;
@@ -11,6 +27,7 @@ mod bench_optimizers;
 mod config;
 mod csv_file;
 mod envs;
+mod limits;
 mod experiment;
 mod optimizers;
 mod plots;
@@ -18,6 +35,7 @@ mod plugins;
 mod progress;
 mod reuse;
 mod run_folder;
+mod stdout;
 mod train;
 
 /// Short examples of each job, shown by `maple --help`.
@@ -101,6 +119,8 @@ fn main() -> ExitCode {
     };
     match result {
         Ok(code) => code,
+        // The reader of stdout went away: end quietly, as `println!` does.
+        Err(e) if stdout::is_broken_pipe(&e) => ExitCode::SUCCESS,
         Err(e) => {
             // Library errors often embed their source in their own message; print
             // a cause only when it adds something.
@@ -114,6 +134,110 @@ fn main() -> ExitCode {
                 }
             }
             ExitCode::FAILURE
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::config::RunConfig;
+    use serde_json::Value;
+
+    /// Flags of `maple train` that are no setting of the run.
+    const NOT_SETTINGS: &[&str] = &[
+        "preset", "out", "config", "resume", "json", "plugins", "help", "version",
+    ];
+    /// Config keys that only a config file sets (docs/CONFIG.md says so).
+    const FILE_ONLY: &[&str] = &[
+        "eval_episodes",
+        "lstm_hidden",
+        "checkpoint_secs",
+        "kmeans_restarts",
+        "ddcrp",
+        "forest",
+        "problem",
+        "cmaes",
+        "racos",
+        "trpo",
+        "task_params",
+    ];
+
+    /// A value for `arg` other than the default `default` of its config key.
+    fn other_value(arg: &clap::Arg, default: &Value) -> String {
+        if let Some(v) = arg
+            .get_possible_values()
+            .iter()
+            .map(|v| v.get_name().to_owned())
+            .find(|v| default.as_str() != Some(v.as_str()))
+        {
+            return v;
+        }
+        match (arg.get_id().as_str(), default) {
+            ("policy", _) => "mlp:3,2".into(),
+            (_, Value::Number(n)) => (n.as_u64().expect("an integer flag") + 3).to_string(),
+            (_, Value::Null) => "12345".into(),
+            (_, Value::String(_)) => "Other-v7".into(),
+            (id, v) => panic!("no test value for --{id} (default {v})"),
+        }
+    }
+
+    /// Issue 10: every flag of `maple train` (and of plain `maple`) is a
+    /// config key and sets exactly that key; every config key is either a
+    /// flag or listed as file-only; the docs' top-level table says the same.
+    #[test]
+    fn issue_10_every_train_flag_is_a_config_key_and_takes_effect() {
+        let defaults = serde_json::to_value(RunConfig::default()).unwrap();
+        let keys: Vec<&String> = defaults.as_object().unwrap().keys().collect();
+        let cmd = Cli::command();
+        let train = cmd.find_subcommand("train").expect("maple train");
+        let docs = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/../docs/CONFIG.md"))
+            .expect("docs/CONFIG.md");
+        let mut flagged = Vec::new();
+        for arg in train.get_arguments() {
+            let id = arg.get_id().as_str();
+            if NOT_SETTINGS.contains(&id) {
+                continue;
+            }
+            assert!(
+                keys.iter().any(|k| k.as_str() == id),
+                "flag --{id} is no config key"
+            );
+            flagged.push(id.to_owned());
+            let long = format!("--{}", arg.get_long().expect("a long flag"));
+            assert!(
+                docs.contains(&format!("| `{id}` | `{long}` |")),
+                "docs/CONFIG.md does not list `{id}` with `{long}`"
+            );
+            let value = other_value(arg, &defaults[id]);
+            let expected: Value =
+                serde_json::from_str(&value).unwrap_or_else(|_| Value::String(value.clone()));
+            for prefix in [&["maple", "train"][..], &["maple"][..]] {
+                let argv: Vec<&str> = prefix.iter().copied().chain([long.as_str(), &value]).collect();
+                let m = Cli::command().try_get_matches_from(&argv).expect("parses");
+                let cli = Cli::from_arg_matches(&m).expect("parses");
+                let args = match cli.command {
+                    Some(Command::Train(a)) => a.with_sources(m.subcommand_matches("train").unwrap()),
+                    None => cli.train.with_sources(&m),
+                    _ => unreachable!("argv names train or no subcommand"),
+                };
+                let mut cfg = RunConfig::default();
+                args.apply(&mut cfg);
+                let got = serde_json::to_value(&cfg).unwrap();
+                for k in &keys {
+                    let want = if k.as_str() == id { &expected } else { &defaults[k.as_str()] };
+                    assert_eq!(&got[k.as_str()], want, "{argv:?}: key {k}");
+                }
+            }
+        }
+        for k in keys {
+            let has_flag = flagged.contains(k);
+            let file_only = FILE_ONLY.contains(&k.as_str());
+            assert!(
+                has_flag != file_only,
+                "config key `{k}`: a flag ({has_flag}) or file-only ({file_only}), exactly one"
+            );
+            assert!(docs.contains(&format!("`{k}`")), "docs/CONFIG.md does not mention `{k}`");
         }
     }
 }

@@ -3,7 +3,6 @@
 use crate::config::RunConfig;
 use crate::csv_file::CsvFile;
 use crate::plugins::PluginArgs;
-use anyhow::Context;
 use maple_core::artifact::MetaPolicy;
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -37,8 +36,10 @@ pub struct ReuseArgs {
 }
 
 pub fn run(a: ReuseArgs) -> anyhow::Result<ExitCode> {
-    anyhow::ensure!(a.test_tasks >= 1, "--test-tasks must be at least 1");
-    anyhow::ensure!(a.episodes >= 1, "--episodes must be at least 1");
+    use crate::limits::{EPISODES, TEST_TASKS, check_range, check_threads};
+    check_range("--test-tasks", a.test_tasks, TEST_TASKS)?;
+    check_range("--episodes", a.episodes, EPISODES)?;
+    check_threads("--threads", a.threads)?;
     let cfg = RunConfig::load_json(&a.run.join("config.json"))?;
     let meta = MetaPolicy::load(&a.run.join("meta_policy.json"))?;
     let registry = crate::plugins::registry(&a.plugins)?;
@@ -46,10 +47,7 @@ pub fn run(a: ReuseArgs) -> anyhow::Result<ExitCode> {
     let tasks = meta
         .distribution
         .sample_tasks(a.test_tasks, a.seed, "test-task")?;
-    let pool = rayon::ThreadPoolBuilder::new()
-        .num_threads(a.threads)
-        .build()
-        .context("cannot start worker threads")?;
+    let pool = crate::limits::thread_pool("--threads", a.threads)?;
     let (results, steps) =
         pool.install(|| maple_core::maple::reuse(&meta, factory, &tasks, a.episodes, a.seed))?;
     let mean = results.iter().map(|r| r.ret).sum::<f64>() / results.len() as f64;

@@ -105,7 +105,7 @@ impl TrainArgs {
         self.given.iter().any(|g| g == id)
     }
 
-    fn apply(&self, cfg: &mut RunConfig) {
+    pub(crate) fn apply(&self, cfg: &mut RunConfig) {
         macro_rules! set {
             ($($f:ident),*) => {$( if self.given(stringify!($f)) { cfg.$f = self.$f.clone(); } )*};
         }
@@ -171,10 +171,7 @@ pub fn run(args: TrainArgs) -> anyhow::Result<ExitCode> {
     let registry = crate::plugins::registry(&args.plugins)?;
     let factory = cfg.factory(&registry)?;
     let distribution = cfg.distribution(factory.spec())?;
-    let pool = rayon::ThreadPoolBuilder::new()
-        .num_threads(cfg.threads)
-        .build()
-        .context("cannot start worker threads")?;
+    let pool = crate::limits::thread_pool("--threads", cfg.threads)?;
     let (outcome, wall) = train_in(
         &cfg,
         &resolved,

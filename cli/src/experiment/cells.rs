@@ -149,10 +149,7 @@ impl Runner {
         }
         std::fs::create_dir_all(self.runs_dir())
             .with_context(|| format!("cannot create {}", self.runs_dir().display()))?;
-        let pool = rayon::ThreadPoolBuilder::new()
-            .num_threads(self.threads)
-            .build()
-            .context("cannot start worker threads")?;
+        let pool = crate::limits::thread_pool("--threads", self.threads)?;
 
         let n = cells.len();
         let mut results = Vec::with_capacity(n);

@@ -16,7 +16,8 @@
 //! file's angle unit; slide joints take lengths and no unit), `body_mass` (kg),
 //! `geom_friction` (the sliding coefficient), `dof_damping` (every dof of the joint named by
 //! `target`). `default` is optional: without it, the model's own value clamped into
-//! `[low, high]`.
+//! `[low, high]`. Bounds outside the physical range of their kind ([`physical`]: hinge limits
+//! within ±180°, masses from 1 g to 10 t, ...) are refused when the options are read.
 
 use crate::MujocoEnvError;
 use crate::envs::EnvKind;
@@ -38,6 +39,41 @@ pub enum Attribute {
     GeomFriction,
     /// Damping of every dof of a joint.
     DofDamping,
+}
+
+/// The physical range of each kind of task parameter, in the parameter's own
+/// unit: a value outside it has no physical meaning (or makes the simulation
+/// meaningless), so bounds and defaults beyond it are refused when the
+/// options are read. Why these numbers: a hinge turns at most half a turn
+/// either way from its reference (±180°, ±π rad); a slide limit is a length
+/// within the 100 m a locomotion model could use; masses from 1 g to 10 t
+/// (MuJoCo's bodies weigh 0.1 to 40 kg); sliding friction from 0 (ice) to 10
+/// (real materials stay below 2); damping from 0 to 10⁴ (the models use 0 to 6).
+pub mod physical {
+    /// Hinge joint limit, degrees.
+    pub const HINGE_DEG: (f64, f64) = (-180.0, 180.0);
+    /// Hinge joint limit, radians.
+    pub const HINGE_RAD: (f64, f64) = (-std::f64::consts::PI, std::f64::consts::PI);
+    /// Slide joint limit, metres.
+    pub const SLIDE_M: (f64, f64) = (-100.0, 100.0);
+    /// Body mass, kg.
+    pub const MASS_KG: (f64, f64) = (1e-3, 1e4);
+    /// Sliding friction coefficient.
+    pub const FRICTION: (f64, f64) = (0.0, 10.0);
+    /// Dof damping (N·m·s/rad or N·s/m).
+    pub const DAMPING: (f64, f64) = (0.0, 1e4);
+}
+
+/// Refuse bounds `[low, high]` of parameter `name` outside `range` (`what` and
+/// `unit` say which range, for the message).
+fn within(name: &str, low: f64, high: f64, range: (f64, f64), what: &str) -> Result<(), MujocoEnvError> {
+    if low < range.0 || high > range.1 {
+        return Err(MujocoEnvError::InvalidOptions(format!(
+            "task parameter {name:?}: bounds [{low}, {high}] leave the physical range of {what}, [{}, {}]",
+            range.0, range.1
+        )));
+    }
+    Ok(())
 }
 
 /// Angle unit of a joint-range parameter.
@@ -197,6 +233,11 @@ pub(crate) fn resolve(
                 if degrees {
                     to_model = std::f64::consts::PI / 180.0;
                 }
+                match (angular, degrees) {
+                    (true, true) => within(&s.name, s.low, s.high, physical::HINGE_DEG, "a hinge limit in degrees")?,
+                    (true, false) => within(&s.name, s.low, s.high, physical::HINGE_RAD, "a hinge limit in radians")?,
+                    (false, _) => within(&s.name, s.low, s.high, physical::SLIDE_M, "a slide limit in metres")?,
+                }
                 let side = usize::from(s.attribute == Attribute::JointRangeUpper);
                 (
                     Target::JointRange { joint, side },
@@ -213,22 +254,12 @@ pub(crate) fn resolve(
                 match other {
                     Attribute::BodyMass => {
                         let body = model_id(model, MjtObjBase::mjOBJ_BODY, "body", &s.target)?;
-                        if s.low <= 0.0 {
-                            return Err(bad(format!(
-                                "task parameter {:?}: a mass must be > 0",
-                                s.name
-                            )));
-                        }
+                        within(&s.name, s.low, s.high, physical::MASS_KG, "a body mass in kg")?;
                         (Target::BodyMass { body }, model.body_mass()[body])
                     }
                     Attribute::GeomFriction => {
                         let geom = model_id(model, MjtObjBase::mjOBJ_GEOM, "geom", &s.target)?;
-                        if s.low < 0.0 {
-                            return Err(bad(format!(
-                                "task parameter {:?}: friction must be >= 0",
-                                s.name
-                            )));
-                        }
+                        within(&s.name, s.low, s.high, physical::FRICTION, "a sliding friction coefficient")?;
                         (
                             Target::GeomFriction { geom },
                             model.geom_friction()[geom][0],
@@ -236,12 +267,7 @@ pub(crate) fn resolve(
                     }
                     Attribute::DofDamping => {
                         let joint = model_id(model, MjtObjBase::mjOBJ_JOINT, "joint", &s.target)?;
-                        if s.low < 0.0 {
-                            return Err(bad(format!(
-                                "task parameter {:?}: damping must be >= 0",
-                                s.name
-                            )));
-                        }
+                        within(&s.name, s.low, s.high, physical::DAMPING, "a dof damping")?;
                         let start = model.jnt_dofadr()[joint] as usize;
                         let n = match model.jnt_type()[joint] {
                             MjtJoint::mjJNT_FREE => 6,

@@ -164,7 +164,7 @@ fn bad_options_are_refused() {
         ),
         (
             r#"{"task_params":[{"name":"a","attribute":"body_mass","target":"torso","low":0,"high":1}]}"#,
-            "mass must be > 0",
+            "physical range of a body mass",
         ),
         (
             r#"{"task_params":[{"name":"a","attribute":"body_mass","target":"torso","low":1,"high":2,"unit":"deg"}]}"#,
@@ -191,6 +191,41 @@ fn bad_options_are_refused() {
             .expect_err("unknown")
             .contains("unknown env")
     );
+}
+
+/// Issue 10: values with no physical meaning are refused when the options are
+/// read, each with the range in the message; the edges of each range pass.
+#[test]
+fn issue_10_task_parameters_outside_their_physical_range_are_refused() {
+    let one = |attribute: &str, target: &str, unit: &str, low: f64, high: f64| {
+        let unit = if unit.is_empty() {
+            String::new()
+        } else {
+            format!(r#","unit":"{unit}""#)
+        };
+        format!(
+            r#"{{"task_params":[{{"name":"p","attribute":"{attribute}","target":"{target}","low":{low},"high":{high},"default":{low}{unit}}}]}}"#
+        )
+    };
+    for (attribute, target, unit, bad, good, needle) in [
+        ("joint_range_upper", "bshin", "deg", (10.0, 500.0), (10.0, 180.0), "[-180, 180]"),
+        ("joint_range_lower", "bshin", "deg", (-400.0, -10.0), (-180.0, -10.0), "[-180, 180]"),
+        ("joint_range_upper", "bshin", "rad", (0.5, 7.0), (0.5, std::f64::consts::PI), "radians"),
+        ("body_mass", "torso", "", (-1.0, 5.0), (1e-3, 5.0), "[0.001, 10000]"),
+        ("body_mass", "torso", "", (5.0, 1e9), (5.0, 1e4), "body mass"),
+        ("geom_friction", "ffoot", "", (0.5, 1e3), (0.0, 10.0), "friction"),
+        ("dof_damping", "bthigh", "", (-1.0, 2.0), (0.0, 1e4), "damping"),
+    ] {
+        let opts = one(attribute, target, unit, bad.0, bad.1);
+        let e = spec_for_options("HalfCheetah-v5", Some(&opts)).expect_err(&opts);
+        assert!(e.contains("physical range") && e.contains(needle), "{opts}: {e}");
+        let opts = one(attribute, target, unit, good.0, good.1);
+        spec_for_options("HalfCheetah-v5", Some(&opts)).expect(&opts);
+    }
+    // Every env's own distribution lies inside the physical ranges.
+    for kind in EnvKind::ALL {
+        spec_for_options(kind.id(), None).expect(kind.id());
+    }
 }
 
 #[test]
@@ -274,5 +309,79 @@ fn the_c_table_creates_resets_and_steps() {
             .to_string_lossy()
             .into_owned();
         assert!(msg.contains("bthigh"), "{msg}");
+    }
+}
+
+mod props {
+    use super::*;
+    use proptest::prelude::*;
+
+    fn number() -> impl Strategy<Value = f64> {
+        prop_oneof![
+            -1e12f64..1e12,
+            -10f64..10.0,
+            Just(0.0),
+            Just(f64::MAX),
+            Just(f64::MIN_POSITIVE),
+        ]
+    }
+
+    fn entry() -> impl Strategy<Value = serde_json::Value> {
+        (
+            prop::sample::select(vec!["p", "q", "", "bshin_upper"]),
+            prop::sample::select(vec![
+                "joint_range_lower",
+                "joint_range_upper",
+                "body_mass",
+                "geom_friction",
+                "dof_damping",
+                "colour",
+            ]),
+            prop::sample::select(vec!["bshin", "torso", "ffoot", "rootx", "rootz", "nope", "", "a\u{0}b"]),
+            number(),
+            number(),
+            prop::option::of(number()),
+            prop::option::of(prop::sample::select(vec!["deg", "rad", "grad"])),
+        )
+            .prop_map(|(name, attribute, target, low, high, default, unit)| {
+                let mut e = serde_json::json!({
+                    "name": name, "attribute": attribute, "target": target, "low": low, "high": high,
+                });
+                if let Some(d) = default {
+                    e["default"] = d.into();
+                }
+                if let Some(u) = unit {
+                    e["unit"] = u.into();
+                }
+                e
+            })
+    }
+
+    proptest! {
+        #![proptest_config(ProptestConfig::with_cases(256))]
+
+        /// Issue 10: any task-parameter options are either a spec whose every
+        /// bound lies in its physical range with low <= default <= high, or an
+        /// error naming the problem; never a panic.
+        #[test]
+        fn any_task_options_give_a_valid_spec_or_an_error(entries in prop::collection::vec(entry(), 0..4)) {
+            let opts = serde_json::json!({ "task_params": entries }).to_string();
+            match spec_for_options("HalfCheetah-v5", Some(&opts)) {
+                Ok((names, lows, highs, defaults)) => {
+                    prop_assert_eq!(names.len(), entries.len());
+                    for i in 0..names.len() {
+                        prop_assert!(lows[i] <= defaults[i] && defaults[i] <= highs[i]);
+                        prop_assert!(lows[i].abs() <= 1e4 && highs[i].abs() <= 1e4, "{}", opts);
+                    }
+                }
+                Err(e) => prop_assert!(!e.is_empty()),
+            }
+        }
+
+        /// Any text as options: an error, never a panic.
+        #[test]
+        fn any_text_as_options_is_refused_without_panic(text in "\\PC{0,200}") {
+            let _ = spec_for_options("HalfCheetah-v5", Some(&text));
+        }
     }
 }
