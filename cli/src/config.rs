@@ -694,7 +694,10 @@ mod tests {
             let e = RunConfig::from_toml_str(&toml_text(&v))
                 .expect_err(&format!("bogus_key in {path:?}"))
                 .to_string();
-            assert!(e.contains("bogus_key"), "{path:?}: {e}");
+            // An enum written as a one-key table (`mode = { parallel = ... }`)
+            // refuses a second key as a second variant, without its name.
+            let enum_tag = e.contains("wanted exactly 1 element");
+            assert!(e.contains("bogus_key") || enum_tag, "{path:?}: {e}");
         }
         assert_eq!(
             RunConfig::from_toml_str(&toml_text(&defaults)).unwrap(),

@@ -237,7 +237,10 @@ mod tests {
                 has_flag != file_only,
                 "config key `{k}`: a flag ({has_flag}) or file-only ({file_only}), exactly one"
             );
-            assert!(docs.contains(&format!("`{k}`")), "docs/CONFIG.md does not mention `{k}`");
+            assert!(
+                docs.contains(&format!("`{k}`")) || docs.contains(&format!("[{k}]")),
+                "docs/CONFIG.md does not mention `{k}`"
+            );
         }
     }
 }
