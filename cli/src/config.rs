@@ -381,7 +381,10 @@ impl RunConfig {
         // Methods without trails ignore depth, but its upper limit holds for all.
         let trails = matches!(
             self.method,
-            MethodName::MapleP | MethodName::MapleR | MethodName::NogroupingP | MethodName::NogroupingR
+            MethodName::MapleP
+                | MethodName::MapleR
+                | MethodName::NogroupingP
+                | MethodName::NogroupingR
         );
         check_range("depth", self.depth.max(u64::from(!trails)), ITERATIONS)?;
         check_range("eval_episodes", self.eval_episodes, EPISODES)?;
@@ -441,10 +444,9 @@ impl RunConfig {
         if self.task_params.is_some() {
             let probe = TaskDistribution::from_params(spec.task_params.clone())?
                 .sample(&mut maple_core::seed::rng(0, "task-params-probe", 0))?;
-            factory
-                .make(&probe)
-                .map(drop)
-                .with_context(|| format!("env {} refuses the [[task_params]] of the config", self.env))?;
+            factory.make(&probe).map(drop).with_context(|| {
+                format!("env {} refuses the [[task_params]] of the config", self.env)
+            })?;
         }
         Ok(factory)
     }
@@ -510,7 +512,10 @@ fn check_task_params(entries: &[TaskParamEntry]) -> anyhow::Result<()> {
     let mut seen = std::collections::HashSet::new();
     for (i, e) in entries.iter().enumerate() {
         if e.name.is_empty() || e.name.contains('\0') {
-            bail!("task_params[{i}]: the name {:?} is empty or contains NUL", e.name);
+            bail!(
+                "task_params[{i}]: the name {:?} is empty or contains NUL",
+                e.name
+            );
         }
         if !seen.insert(e.name.as_str()) {
             bail!("task_params[{i}]: `{}` is declared twice", e.name);
@@ -704,7 +709,9 @@ mod tests {
             RunConfig::default()
         );
         for (table, value) in defaults.as_object().unwrap() {
-            let Some(obj) = value.as_object() else { continue };
+            let Some(obj) = value.as_object() else {
+                continue;
+            };
             let empty = RunConfig::from_toml_str(&format!("[{table}]\n")).unwrap();
             assert_eq!(empty, RunConfig::default(), "an empty [{table}]");
             for key in obj.keys() {
@@ -749,18 +756,18 @@ mod tests {
                 *slot = toml::Value::Float(bad);
                 let text = toml::to_string(&t).unwrap();
                 let key = path.join(".");
-                let e = RunConfig::from_toml_str(&text).expect_err(&text).to_string();
+                let e = RunConfig::from_toml_str(&text)
+                    .expect_err(&text)
+                    .to_string();
                 assert!(
                     e.contains(&format!("`{key}`")) && e.contains("not a finite number"),
                     "{key} = {bad}: {e}"
                 );
             }
         }
-        let e = RunConfig::from_toml_str(
-            "[[task_params]]\nname = \"a\"\nlow = 0.0\nhigh = nan\n",
-        )
-        .unwrap_err()
-        .to_string();
+        let e = RunConfig::from_toml_str("[[task_params]]\nname = \"a\"\nlow = 0.0\nhigh = nan\n")
+            .unwrap_err()
+            .to_string();
         assert!(e.contains("`task_params[0].high`"), "{e}");
     }
 
@@ -771,22 +778,56 @@ mod tests {
         let threads = crate::limits::max_threads() + 1;
         for (text, needles) in [
             (format!("threads = {threads}"), vec!["threads", "per core"]),
-            ("train_tasks = 1000000".into(), vec!["train_tasks", "at most 1000"]),
+            (
+                "train_tasks = 1000000".into(),
+                vec!["train_tasks", "at most 1000"],
+            ),
             ("iterations = 0".into(), vec!["iterations", "at least 1"]),
-            ("iterations = 100000000000".into(), vec!["iterations", "at most 1000000"]),
+            (
+                "iterations = 100000000000".into(),
+                vec!["iterations", "at most 1000000"],
+            ),
             ("depth = 0".into(), vec!["depth", "at least 1"]),
-            ("eval_episodes = 99999999".into(), vec!["eval_episodes", "10000"]),
-            ("kmeans_restarts = 0".into(), vec!["kmeans_restarts", "at least 1"]),
-            ("policy = \"mlp:64,10000000\"".into(), vec!["hidden layer", "4096"]),
-            ("method = \"lstm\"\nlstm_hidden = 1000000".into(), vec!["lstm_hidden", "4096"]),
-            ("[problem]\nepisodes_per_task = 100000".into(), vec!["episodes_per_task", "10000"]),
+            (
+                "eval_episodes = 99999999".into(),
+                vec!["eval_episodes", "10000"],
+            ),
+            (
+                "kmeans_restarts = 0".into(),
+                vec!["kmeans_restarts", "at least 1"],
+            ),
+            (
+                "policy = \"mlp:64,10000000\"".into(),
+                vec!["hidden layer", "4096"],
+            ),
+            (
+                "method = \"lstm\"\nlstm_hidden = 1000000".into(),
+                vec!["lstm_hidden", "4096"],
+            ),
+            (
+                "[problem]\nepisodes_per_task = 100000".into(),
+                vec!["episodes_per_task", "10000"],
+            ),
             ("[problem]\nn_envs = 0".into(), vec!["n_envs", "1024"]),
-            ("[problem]\nparam_bound = 0.0".into(), vec!["param_bound", "> 0"]),
-            ("[ddcrp]\nsamples = 100000000".into(), vec!["ddcrp.samples", "1000000"]),
-            ("[forest]\nn_trees = 100000000".into(), vec!["forest.n_trees", "10000"]),
+            (
+                "[problem]\nparam_bound = 0.0".into(),
+                vec!["param_bound", "> 0"],
+            ),
+            (
+                "[ddcrp]\nsamples = 100000000".into(),
+                vec!["ddcrp.samples", "1000000"],
+            ),
+            (
+                "[forest]\nn_trees = 100000000".into(),
+                vec!["forest.n_trees", "10000"],
+            ),
         ] {
             let c = RunConfig::from_toml_str(&text).unwrap();
-            let e = c.resolve().err().unwrap_or_else(|| panic!("{text} resolved")).to_string();
+            let e = c
+                .resolve()
+                .err()
+                .unwrap_or_else(|| panic!("{text} resolved"))
+                .to_string();
             for n in needles {
                 assert!(e.contains(n), "{text}: {e}");
             }

@@ -146,10 +146,15 @@ mod tests {
     #[test]
     fn every_limit_is_in_its_message() {
         let e = check_threads("--threads", 1 << 20).unwrap_err().to_string();
-        assert!(e.contains(&max_threads().to_string()) && e.contains("per core"), "{e}");
+        assert!(
+            e.contains(&max_threads().to_string()) && e.contains("per core"),
+            "{e}"
+        );
         assert!(check_threads("--threads", 0).is_ok());
         assert!(check_threads("--threads", max_threads()).is_ok());
-        let e = check_range("train_tasks", 5000, TRAIN_TASKS).unwrap_err().to_string();
+        let e = check_range("train_tasks", 5000, TRAIN_TASKS)
+            .unwrap_err()
+            .to_string();
         assert!(e.contains("at most 1000") && e.contains("5000"), "{e}");
         let wide = PolicyArch::Mlp {
             hidden: vec![64, 1_000_000],
@@ -165,9 +170,13 @@ mod tests {
             hidden: vec![4096, 4096, 4096],
         };
         assert!(check_policy_shape("policy", &big).is_ok());
-        let e = check_policy_params("policy", &big, 17, 6).unwrap_err().to_string();
+        let e = check_policy_params("policy", &big, 17, 6)
+            .unwrap_err()
+            .to_string();
         assert!(e.contains(&POLICY_PARAMS.to_string()), "{e}");
-        assert!(check_policy_params("policy", &PolicyArch::Linear, usize::MAX, usize::MAX).is_err());
+        assert!(
+            check_policy_params("policy", &PolicyArch::Linear, usize::MAX, usize::MAX).is_err()
+        );
     }
 
     #[test]

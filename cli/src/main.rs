@@ -27,8 +27,8 @@ mod bench_optimizers;
 mod config;
 mod csv_file;
 mod envs;
-mod limits;
 mod experiment;
+mod limits;
 mod optimizers;
 mod plots;
 mod plugins;
@@ -191,8 +191,9 @@ mod tests {
         let keys: Vec<&String> = defaults.as_object().unwrap().keys().collect();
         let cmd = Cli::command();
         let train = cmd.find_subcommand("train").expect("maple train");
-        let docs = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/../docs/CONFIG.md"))
-            .expect("docs/CONFIG.md");
+        let docs =
+            std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/../docs/CONFIG.md"))
+                .expect("docs/CONFIG.md");
         let mut flagged = Vec::new();
         for arg in train.get_arguments() {
             let id = arg.get_id().as_str();
@@ -213,11 +214,17 @@ mod tests {
             let expected: Value =
                 serde_json::from_str(&value).unwrap_or_else(|_| Value::String(value.clone()));
             for prefix in [&["maple", "train"][..], &["maple"][..]] {
-                let argv: Vec<&str> = prefix.iter().copied().chain([long.as_str(), &value]).collect();
+                let argv: Vec<&str> = prefix
+                    .iter()
+                    .copied()
+                    .chain([long.as_str(), &value])
+                    .collect();
                 let m = Cli::command().try_get_matches_from(&argv).expect("parses");
                 let cli = Cli::from_arg_matches(&m).expect("parses");
                 let args = match cli.command {
-                    Some(Command::Train(a)) => a.with_sources(m.subcommand_matches("train").unwrap()),
+                    Some(Command::Train(a)) => {
+                        a.with_sources(m.subcommand_matches("train").unwrap())
+                    }
                     None => cli.train.with_sources(&m),
                     _ => unreachable!("argv names train or no subcommand"),
                 };
@@ -225,7 +232,11 @@ mod tests {
                 args.apply(&mut cfg);
                 let got = serde_json::to_value(&cfg).unwrap();
                 for k in &keys {
-                    let want = if k.as_str() == id { &expected } else { &defaults[k.as_str()] };
+                    let want = if k.as_str() == id {
+                        &expected
+                    } else {
+                        &defaults[k.as_str()]
+                    };
                     assert_eq!(&got[k.as_str()], want, "{argv:?}: key {k}");
                 }
             }

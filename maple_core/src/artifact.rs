@@ -208,10 +208,11 @@ impl MetaPolicy {
         if payload.len() as u64 != header.payload_bytes || checksum(payload) != header.checksum {
             return Err(ArtifactError::Corrupt { path: p });
         }
-        let meta: MetaPolicy = serde_json::from_slice(payload).map_err(|e| ArtifactError::Payload {
-            path: p.clone(),
-            detail: e.to_string(),
-        })?;
+        let meta: MetaPolicy =
+            serde_json::from_slice(payload).map_err(|e| ArtifactError::Payload {
+                path: p.clone(),
+                detail: e.to_string(),
+            })?;
         meta.check()
             .map_err(|detail| ArtifactError::Inconsistent { path: p, detail })?;
         Ok(meta)
@@ -284,13 +285,20 @@ impl MetaPolicy {
             crate::maple::Method::MapleP | crate::maple::Method::NogroupingP => dim,
             crate::maple::Method::MapleR | crate::maple::Method::NogroupingR => {
                 if self.prototypes.is_empty() {
-                    return Err(format!("{} needs prototypes; the file has none", self.method));
+                    return Err(format!(
+                        "{} needs prototypes; the file has none",
+                        self.method
+                    ));
                 }
                 self.prototypes.len()
             }
             _ => 0,
         };
-        if let Some(i) = self.policies.iter().position(|p| p.policy.feature_dim != feature) {
+        if let Some(i) = self
+            .policies
+            .iter()
+            .position(|p| p.policy.feature_dim != feature)
+        {
             return Err(format!(
                 "policy {i} takes a task feature of {} values, {} computes {feature}",
                 self.policies[i].policy.feature_dim, self.method
@@ -336,7 +344,11 @@ fn check_distribution(d: &TaskDistribution) -> Result<(), String> {
             ));
         }
     }
-    if let Some(&(a, b)) = d.ordered.iter().find(|&&(a, b)| a >= d.dim() || b >= d.dim()) {
+    if let Some(&(a, b)) = d
+        .ordered
+        .iter()
+        .find(|&&(a, b)| a >= d.dim() || b >= d.dim())
+    {
         return Err(format!(
             "ordered pair ({a}, {b}) is outside the {} task parameters",
             d.dim()
@@ -466,7 +478,9 @@ mod tests {
             ("parameters", |m| {
                 m.policies[0].params.pop();
             }),
-            ("normaliser", |m| m.policies[0].normalizer = ObsNormalizer::new(5, true)),
+            ("normaliser", |m| {
+                m.policies[0].normalizer = ObsNormalizer::new(5, true)
+            }),
             ("group 3", |m| m.groups[0] = 3),
             ("K = 4", |m| m.k = 4),
             ("training task 0", |m| m.train_tasks[0].push(1.0)),
@@ -483,7 +497,10 @@ mod tests {
             edit(&mut m);
             let bytes = m.to_bytes("f").unwrap();
             let e = MetaPolicy::from_bytes(&bytes, "f").unwrap_err().to_string();
-            assert!(e.contains("inconsistent") && e.contains(needle), "{needle}: {e}");
+            assert!(
+                e.contains("inconsistent") && e.contains(needle),
+                "{needle}: {e}"
+            );
         }
         let ok = sample().to_bytes("f").unwrap();
         assert_eq!(MetaPolicy::from_bytes(&ok, "f").unwrap(), sample());

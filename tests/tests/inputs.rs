@@ -65,9 +65,21 @@ fn issue_10_sizes_beyond_their_limits_are_refused_with_the_limit() {
     let dir = tmp.path().join("run");
     for (flag, value, needles) in [
         ("--threads", "100000", &["threads = 100000", "per core"][..]),
-        ("--train-tasks", "100000000", &["train_tasks", "at most 1000"][..]),
-        ("--policy", "mlp:64,100000000", &["hidden layer", "4096"][..]),
-        ("--policy", "mlp:4096,4096,4096", &["parameters", "16777216"][..]),
+        (
+            "--train-tasks",
+            "100000000",
+            &["train_tasks", "at most 1000"][..],
+        ),
+        (
+            "--policy",
+            "mlp:64,100000000",
+            &["hidden layer", "4096"][..],
+        ),
+        (
+            "--policy",
+            "mlp:4096,4096,4096",
+            &["parameters", "16777216"][..],
+        ),
     ] {
         let mut a = small_run(&dir);
         let i = a.iter().position(|x| x == flag).unwrap_or(a.len());
@@ -81,7 +93,13 @@ fn issue_10_sizes_beyond_their_limits_are_refused_with_the_limit() {
     }
     let (out, _, stderr) = run(maple(&["reuse", "--run", "nowhere", "--threads", "100000"]));
     assert_refused(&out, &stderr, &["per core"]);
-    let (out, _, stderr) = run(maple(&["reuse", "--run", "nowhere", "--test-tasks", "10000000000"]));
+    let (out, _, stderr) = run(maple(&[
+        "reuse",
+        "--run",
+        "nowhere",
+        "--test-tasks",
+        "10000000000",
+    ]));
     assert_refused(&out, &stderr, &["--test-tasks", "100000"]);
 }
 
@@ -113,7 +131,11 @@ fn issue_10_a_closed_stdout_ends_quietly_and_a_full_one_is_an_error() {
     let dir = tmp.path().join("run");
     let mut train = small_run(&dir);
     train.push("--json".into());
-    for argv in [vec!["envs", "list"], vec!["envs", "list", "--json"], args(&train)] {
+    for argv in [
+        vec!["envs", "list"],
+        vec!["envs", "list", "--json"],
+        args(&train),
+    ] {
         let mut child = maple(&argv)
             .stdout(Stdio::piped())
             .stderr(Stdio::piped())
@@ -126,9 +148,15 @@ fn issue_10_a_closed_stdout_ends_quietly_and_a_full_one_is_an_error() {
         assert_eq!(out.status.code(), Some(0), "{argv:?}: {stderr}");
         assert!(!stderr.contains("panicked"), "{argv:?}: {stderr}");
     }
-    assert!(dir.join("summary.json").is_file(), "the run folder is complete");
+    assert!(
+        dir.join("summary.json").is_file(),
+        "the run folder is complete"
+    );
     if Path::new("/dev/full").exists() {
-        let full = std::fs::OpenOptions::new().write(true).open("/dev/full").unwrap();
+        let full = std::fs::OpenOptions::new()
+            .write(true)
+            .open("/dev/full")
+            .unwrap();
         let out = maple(&["envs", "list"]).stdout(full).output().unwrap();
         let stderr = String::from_utf8_lossy(&out.stderr);
         assert_refused(&out, &stderr, &["cannot write to stdout"]);
@@ -177,7 +205,10 @@ fn issue_10_unphysical_task_parameters_are_refused_with_their_range() {
             "attribute = \"body_mass\"\ntarget = \"torso\"\nlow = 5.0\nhigh = 1e12",
             &["physical range", "10000"][..],
         ),
-        ("attribute = \"body_mass\"\ntarget = \"torso\"\nlow = 9.0\nhigh = 5.0", &["low <= high"][..]),
+        (
+            "attribute = \"body_mass\"\ntarget = \"torso\"\nlow = 9.0\nhigh = 5.0",
+            &["low <= high"][..],
+        ),
     ] {
         std::fs::write(
             &cfg,

@@ -66,7 +66,13 @@ pub mod physical {
 
 /// Refuse bounds `[low, high]` of parameter `name` outside `range` (`what` and
 /// `unit` say which range, for the message).
-fn within(name: &str, low: f64, high: f64, range: (f64, f64), what: &str) -> Result<(), MujocoEnvError> {
+fn within(
+    name: &str,
+    low: f64,
+    high: f64,
+    range: (f64, f64),
+    what: &str,
+) -> Result<(), MujocoEnvError> {
     if low < range.0 || high > range.1 {
         return Err(MujocoEnvError::InvalidOptions(format!(
             "task parameter {name:?}: bounds [{low}, {high}] leave the physical range of {what}, [{}, {}]",
@@ -234,9 +240,27 @@ pub(crate) fn resolve(
                     to_model = std::f64::consts::PI / 180.0;
                 }
                 match (angular, degrees) {
-                    (true, true) => within(&s.name, s.low, s.high, physical::HINGE_DEG, "a hinge limit in degrees")?,
-                    (true, false) => within(&s.name, s.low, s.high, physical::HINGE_RAD, "a hinge limit in radians")?,
-                    (false, _) => within(&s.name, s.low, s.high, physical::SLIDE_M, "a slide limit in metres")?,
+                    (true, true) => within(
+                        &s.name,
+                        s.low,
+                        s.high,
+                        physical::HINGE_DEG,
+                        "a hinge limit in degrees",
+                    )?,
+                    (true, false) => within(
+                        &s.name,
+                        s.low,
+                        s.high,
+                        physical::HINGE_RAD,
+                        "a hinge limit in radians",
+                    )?,
+                    (false, _) => within(
+                        &s.name,
+                        s.low,
+                        s.high,
+                        physical::SLIDE_M,
+                        "a slide limit in metres",
+                    )?,
                 }
                 let side = usize::from(s.attribute == Attribute::JointRangeUpper);
                 (
@@ -254,12 +278,24 @@ pub(crate) fn resolve(
                 match other {
                     Attribute::BodyMass => {
                         let body = model_id(model, MjtObjBase::mjOBJ_BODY, "body", &s.target)?;
-                        within(&s.name, s.low, s.high, physical::MASS_KG, "a body mass in kg")?;
+                        within(
+                            &s.name,
+                            s.low,
+                            s.high,
+                            physical::MASS_KG,
+                            "a body mass in kg",
+                        )?;
                         (Target::BodyMass { body }, model.body_mass()[body])
                     }
                     Attribute::GeomFriction => {
                         let geom = model_id(model, MjtObjBase::mjOBJ_GEOM, "geom", &s.target)?;
-                        within(&s.name, s.low, s.high, physical::FRICTION, "a sliding friction coefficient")?;
+                        within(
+                            &s.name,
+                            s.low,
+                            s.high,
+                            physical::FRICTION,
+                            "a sliding friction coefficient",
+                        )?;
                         (
                             Target::GeomFriction { geom },
                             model.geom_friction()[geom][0],

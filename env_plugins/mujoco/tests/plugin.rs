@@ -208,17 +208,69 @@ fn issue_10_task_parameters_outside_their_physical_range_are_refused() {
         )
     };
     for (attribute, target, unit, bad, good, needle) in [
-        ("joint_range_upper", "bshin", "deg", (10.0, 500.0), (10.0, 180.0), "[-180, 180]"),
-        ("joint_range_lower", "bshin", "deg", (-400.0, -10.0), (-180.0, -10.0), "[-180, 180]"),
-        ("joint_range_upper", "bshin", "rad", (0.5, 7.0), (0.5, std::f64::consts::PI), "radians"),
-        ("body_mass", "torso", "", (-1.0, 5.0), (1e-3, 5.0), "[0.001, 10000]"),
-        ("body_mass", "torso", "", (5.0, 1e9), (5.0, 1e4), "body mass"),
-        ("geom_friction", "ffoot", "", (0.5, 1e3), (0.0, 10.0), "friction"),
-        ("dof_damping", "bthigh", "", (-1.0, 2.0), (0.0, 1e4), "damping"),
+        (
+            "joint_range_upper",
+            "bshin",
+            "deg",
+            (10.0, 500.0),
+            (10.0, 180.0),
+            "[-180, 180]",
+        ),
+        (
+            "joint_range_lower",
+            "bshin",
+            "deg",
+            (-400.0, -10.0),
+            (-180.0, -10.0),
+            "[-180, 180]",
+        ),
+        (
+            "joint_range_upper",
+            "bshin",
+            "rad",
+            (0.5, 7.0),
+            (0.5, std::f64::consts::PI),
+            "radians",
+        ),
+        (
+            "body_mass",
+            "torso",
+            "",
+            (-1.0, 5.0),
+            (1e-3, 5.0),
+            "[0.001, 10000]",
+        ),
+        (
+            "body_mass",
+            "torso",
+            "",
+            (5.0, 1e9),
+            (5.0, 1e4),
+            "body mass",
+        ),
+        (
+            "geom_friction",
+            "ffoot",
+            "",
+            (0.5, 1e3),
+            (0.0, 10.0),
+            "friction",
+        ),
+        (
+            "dof_damping",
+            "bthigh",
+            "",
+            (-1.0, 2.0),
+            (0.0, 1e4),
+            "damping",
+        ),
     ] {
         let opts = one(attribute, target, unit, bad.0, bad.1);
         let e = spec_for_options("HalfCheetah-v5", Some(&opts)).expect_err(&opts);
-        assert!(e.contains("physical range") && e.contains(needle), "{opts}: {e}");
+        assert!(
+            e.contains("physical range") && e.contains(needle),
+            "{opts}: {e}"
+        );
         let opts = one(attribute, target, unit, good.0, good.1);
         spec_for_options("HalfCheetah-v5", Some(&opts)).expect(&opts);
     }
