@@ -163,6 +163,15 @@ pub struct RunConfig {
     pub trpo: TrpoConfig,
     /// A user-defined task distribution replacing the env's own.
     pub task_params: Option<Vec<TaskParamEntry>>,
+    /// K: write the meta-policy at iteration 0, K, 2K, …, T of its searches
+    /// to `snapshots/iter-NNNN.json` (0 = off, the default; left out of
+    /// `config.json` when 0, so runs without it keep their files).
+    #[serde(skip_serializing_if = "is_zero")]
+    pub snapshot_every: u64,
+}
+
+fn is_zero(v: &u64) -> bool {
+    *v == 0
 }
 
 /// Lay `over` onto `base`: objects merge key by key, anything else replaces.
@@ -265,6 +274,7 @@ impl Default for RunConfig {
             racos: RacosConfig::default(),
             trpo: TrpoConfig::default(),
             task_params: None,
+            snapshot_every: 0,
         }
     }
 }
@@ -342,6 +352,7 @@ impl RunConfig {
                 problem: self.problem.clone(),
                 seed: self.seed,
                 checkpoint_secs: self.checkpoint_secs,
+                snapshot_every: self.snapshot_every,
             },
             backend,
         })

@@ -12,6 +12,7 @@ mod config;
 mod csv_file;
 mod envs;
 mod experiment;
+mod finetune;
 mod optimizers;
 mod plots;
 mod plugins;
@@ -37,7 +38,11 @@ Examples:
   maple bench compare --env PointGoal-v0 --optimizers cmaes,racos --env-steps 20000 --out bench/cmp
       methods × optimizers × seeds at one budget, scored on the same unseen tasks
   maple experiment q1 --env Swimmer-v5 --optimizers cmaes,racos --seeds 1,2,3 --out exp/q1
+  maple experiment q2 --env Swimmer-v5 --optimizers cmaes --snapshot-every 5 --out exp/q2
   maple experiment q3 --env Swimmer-v5 --depths 1,2 --task-counts 5,10 --out exp/q3
+  maple experiment q4 --env Swimmer-v5 --optimizers cmaes --finetune-iterations 10 --out exp/q4
+  maple finetune --run runs/pg --test-tasks 5 --optimizer cmaes --iterations 10
+      fine-tune the meta-policy on unseen tasks, return per iteration
 
 Every setting of a run can also come from a TOML file (--config, docs/CONFIG.md).";
 
@@ -74,10 +79,12 @@ enum Command {
     Train(train::TrainArgs),
     /// Reuse a trained meta-policy on unseen tasks.
     Reuse(reuse::ReuseArgs),
+    /// Fine-tune a trained meta-policy on unseen tasks (Q4): return per fine-tune iteration.
+    Finetune(finetune::FinetuneArgs),
     /// Measure speed and learning: envs, optimizers, learning curves.
     #[command(subcommand)]
     Bench(bench::BenchCommand),
-    /// The paper's experiments (Q1, Q3) over optimizers and seeds, resumable.
+    /// The paper's experiments (Q1-Q4) over optimizers and seeds, resumable.
     #[command(subcommand)]
     Experiment(experiment::ExperimentCommand),
 }
@@ -96,6 +103,7 @@ fn main() -> ExitCode {
             train::run(a.with_sources(m))
         }
         Some(Command::Reuse(a)) => reuse::run(a),
+        Some(Command::Finetune(a)) => finetune::run(a),
         Some(Command::Bench(c)) => bench::run(c),
         Some(Command::Experiment(c)) => experiment::run(c),
     };

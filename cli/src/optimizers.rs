@@ -102,6 +102,21 @@ impl BackendConfig {
         }
     }
 
+    /// The settings for a search that starts from `params` (fine-tuning):
+    /// TRPO through `initial`; RACOS with the problem's initial point (the
+    /// warm start) forced among its first samples. CMA-ES needs nothing: its
+    /// mean starts at the problem's initial point, which is the warm start.
+    pub fn warm_started(&self, params: &[f64]) -> BackendConfig {
+        match self {
+            Self::Trpo(c) => Self::Trpo(TrpoConfig {
+                initial: Some(params.to_vec()),
+                ..c.clone()
+            }),
+            Self::Racos(c) => Self::Racos(c.clone().with_initial_point(true)),
+            Self::Cmaes(_) => self.clone(),
+        }
+    }
+
     /// A fresh optimizer seeded by `seed` (a run derives one per policy search).
     pub fn make(&self, seed: u64) -> Result<Box<dyn Optimizer>, SearchError> {
         Ok(match self {

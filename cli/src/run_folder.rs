@@ -12,6 +12,7 @@
 //! | `reward_matrix` | heat map of the reward vectors, rows sorted by group |
 //! | `groups` | training tasks by group on their first two parameters |
 //! | `summary.json` | [`Summary`] |
+//! | `snapshots/iter-NNNN.json`, `snapshots/index.csv` | with `snapshot_every` = K: the meta-policy at iteration 0, K, 2K, …, T (same format as `meta_policy.json`), and iteration, env_steps, file of each |
 
 use crate::config::RunConfig;
 use crate::csv_file::CsvFile;
@@ -60,6 +61,7 @@ pub(crate) fn write_run_folder<'a>(
     wall: f64,
 ) -> anyhow::Result<Summary<'a>> {
     out.meta.save(&dir.join("meta_policy.json"))?;
+    write_snapshots(dir, out)?;
     let names: Vec<&str> = out
         .meta
         .distribution
@@ -404,4 +406,33 @@ mod tests {
         let legend = |g: &str| svg.contains(&format!("\n{g}\n</text>"));
         assert!(legend("group 0") && legend("group 1") && !legend("group 2"));
     }
+}
+
+/// The snapshot file of iteration `t` inside a run folder.
+pub(crate) fn snapshot_path(dir: &Path, t: u64) -> std::path::PathBuf {
+    dir.join("snapshots").join(format!("iter-{t:04}.json"))
+}
+
+/// `snapshots/`: one meta-policy file per snapshot iteration and an index
+/// (nothing when the run took no snapshots).
+fn write_snapshots(dir: &Path, out: &TrainOutcome) -> anyhow::Result<()> {
+    if out.snapshots.is_empty() {
+        return Ok(());
+    }
+    let sub = dir.join("snapshots");
+    std::fs::create_dir_all(&sub)
+        .map_err(|e| anyhow::anyhow!("cannot create {}: {e}", sub.display()))?;
+    let mut index = CsvFile::new(["iteration", "env_steps", "file"])?;
+    for s in &out.snapshots {
+        let path = snapshot_path(dir, s.iteration);
+        s.meta.save(&path)?;
+        index.row([
+            s.iteration.to_string(),
+            s.env_steps.to_string(),
+            path.file_name()
+                .map(|n| n.to_string_lossy().into_owned())
+                .unwrap_or_default(),
+        ])?;
+    }
+    index.write(&sub.join("index.csv"))
 }

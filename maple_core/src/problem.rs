@@ -82,6 +82,18 @@ pub struct ProblemState {
     pub best: Option<Scored>,
 }
 
+impl ProblemState {
+    /// The normaliser to deploy `params` with (see
+    /// [`PolicyProblem::deployed_normalizer`]); observers that see the problem
+    /// only through [`Problem::save_state`] read it here.
+    pub fn deployed_normalizer(&self, params: &[f64]) -> &ObsNormalizer {
+        match &self.best {
+            Some(b) if same_bits(&b.params, params) => &b.normalizer,
+            _ => &self.normalizer,
+        }
+    }
+}
+
 /// Policy search on a set of tasks.
 pub struct PolicyProblem {
     tasks: Arc<TaskSet>,
@@ -144,10 +156,7 @@ impl PolicyProblem {
     /// when it is the best candidate evaluated (what CMA-ES and RACOS return),
     /// otherwise the current one (TRPO's policy, CMA-ES's mean).
     pub fn deployed_normalizer(&self, params: &[f64]) -> &ObsNormalizer {
-        match &self.state.best {
-            Some(b) if same_bits(&b.params, params) => &b.normalizer,
-            _ => &self.state.normalizer,
-        }
+        self.state.deployed_normalizer(params)
     }
 
     /// The cost `params` gets under `normalizer` on the episode seeds of

@@ -625,3 +625,461 @@ fn bad_settings_are_refused_before_the_output_folder_exists() {
     assert!(!o2.status.success() && e.contains("--depths"), "{e}");
     assert!(!out.exists());
 }
+
+/// The snapshot files of a run folder, by name (bytes).
+fn snapshot_files(run: &Path) -> Vec<(String, Vec<u8>)> {
+    let mut files: Vec<(String, Vec<u8>)> = std::fs::read_dir(run.join("snapshots"))
+        .unwrap_or_else(|e| panic!("{}: {e}", run.display()))
+        .map(|e| e.unwrap().path())
+        .map(|p| {
+            (
+                p.file_name().unwrap().to_string_lossy().into_owned(),
+                std::fs::read(&p).unwrap(),
+            )
+        })
+        .collect();
+    files.sort();
+    files
+}
+
+/// The payload (second line on) of a meta-policy file, parsed.
+fn payload(p: &Path) -> Value {
+    let text = read(p);
+    let (_, body) = text.split_once('\n').unwrap();
+    serde_json::from_str(body).unwrap()
+}
+
+#[test]
+fn snapshots_leave_training_unchanged_and_the_last_is_the_meta_policy() {
+    let tmp = temp_dir();
+    let snap = tmp.path().join("snap.toml");
+    std::fs::write(&snap, "snapshot_every = 2\n").unwrap();
+    let train = |out: &Path, config: Option<&Path>| {
+        let mut a = vec![
+            "train",
+            "--env",
+            "PointGoal-v0",
+            "--method",
+            "maple-p",
+            "--optimizer",
+            "cmaes",
+            "--train-tasks",
+            "4",
+            "--iterations",
+            "5",
+            "--out",
+            out.to_str().unwrap(),
+        ];
+        if let Some(c) = config {
+            a.extend(["--config", c.to_str().unwrap()]);
+        }
+        maple_ok(&a);
+    };
+    let (off, on) = (tmp.path().join("off"), tmp.path().join("on"));
+    train(&off, None);
+    train(&on, Some(&snap));
+    assert!(!off.join("snapshots").exists());
+    let names: Vec<String> = snapshot_files(&on).into_iter().map(|f| f.0).collect();
+    assert_eq!(
+        names,
+        [
+            "index.csv",
+            "iter-0000.json",
+            "iter-0002.json",
+            "iter-0004.json",
+            "iter-0005.json"
+        ]
+    );
+    // Taking snapshots changes nothing the run learns.
+    for f in ["returns.csv", "runs.csv", "train_tasks.csv", "reward_matrix.csv"] {
+        assert_eq!(read(&off.join(f)), read(&on.join(f)), "{f}");
+    }
+    let mut meta_off = payload(&off.join("meta_policy.json"));
+    let mut meta_on = payload(&on.join("meta_policy.json"));
+    meta_off["config"] = Value::Null;
+    meta_on["config"] = Value::Null;
+    assert_eq!(meta_off, meta_on);
+    // The snapshot at T is the meta-policy; the one at 0 differs from it.
+    assert_eq!(
+        read(&on.join("snapshots/iter-0005.json")),
+        read(&on.join("meta_policy.json"))
+    );
+    let first = payload(&on.join("snapshots/iter-0000.json"));
+    assert_ne!(first["policies"], payload(&on.join("meta_policy.json"))["policies"]);
+    // A snapshot is a meta-policy file `maple reuse` reads.
+    let reuse_dir = tmp.path().join("reuse");
+    std::fs::create_dir_all(&reuse_dir).unwrap();
+    std::fs::copy(on.join("config.json"), reuse_dir.join("config.json")).unwrap();
+    std::fs::copy(
+        on.join("snapshots/iter-0002.json"),
+        reuse_dir.join("meta_policy.json"),
+    )
+    .unwrap();
+    maple_ok(&["reuse", "--run", reuse_dir.to_str().unwrap(), "--test-tasks", "2"]);
+}
+
+fn q2_args(out: &Path, cfg: &str, iterations: &str) -> Vec<String> {
+    [
+        "experiment",
+        "q2",
+        "--env",
+        "PointGoal-v0",
+        "--optimizers",
+        "cmaes,trpo",
+        "--seeds",
+        "1,2",
+        "--snapshot-every",
+        "2",
+        "--test-tasks",
+        "3",
+        "--train-tasks",
+        "3",
+        "--iterations",
+        iterations,
+        "--config",
+        cfg,
+        "--out",
+        out.to_str().unwrap(),
+        "--json",
+    ]
+    .iter()
+    .map(|s| s.to_string())
+    .collect()
+}
+
+#[test]
+fn experiment_q2_scores_every_snapshot_on_the_same_test_tasks_and_reruns_as_a_no_op() {
+    let tmp = temp_dir();
+    let cfg = config(tmp.path());
+    let out = tmp.path().join("q2");
+    let (stdout, stderr) = maple_ok(&strs(&q2_args(&out, &cfg, "5")));
+    let table: Value = serde_json::from_str(&stdout).unwrap();
+    assert!(stderr.contains("snapshot 0: test return"), "{stderr}");
+    for f in [
+        "q2.csv",
+        "q2_table.csv",
+        "q2_table.json",
+        "q2_table.md",
+        "test_tasks.csv",
+        "q2_test_curve.svg",
+        "q2_test_curve.png",
+    ] {
+        assert!(out.join(f).is_file(), "{f}");
+    }
+    let rows = csv_rows(&out.join("q2.csv"));
+    assert_eq!(rows[0].join(","), LONG_HEADER);
+    // Every method and seed has a point at 0, 2, 4 and 5 (lstm with trpo is refused).
+    for (m, o) in [
+        ("maple-p", "cmaes"),
+        ("maple-r", "cmaes"),
+        ("lstm", "cmaes"),
+        ("neighbor", "cmaes"),
+        ("maple-p", "trpo"),
+        ("neighbor", "trpo"),
+    ] {
+        for s in ["1", "2"] {
+            let its: Vec<&str> = rows[1..]
+                .iter()
+                .filter(|r| r[2] == o && r[3] == m && r[4] == s)
+                .map(|r| r[5].as_str())
+                .collect();
+            assert_eq!(its, ["0", "2", "4", "5"], "{m}/{o}/s{s}");
+        }
+    }
+    assert!(!rows[1..].iter().any(|r| r[3] == "lstm" && r[2] == "trpo"));
+    let refused = table["rows"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|r| r["method"] == "lstm" && r["optimizer"] == "trpo")
+        .unwrap();
+    assert_eq!(refused["seeds"], 0);
+    // One set of test tasks for every cell and snapshot; each point is the mean of its returns.
+    let mut tasks = Vec::new();
+    for e in std::fs::read_dir(out.join("runs")).unwrap() {
+        let p = e.unwrap().path();
+        let Ok(text) = std::fs::read_to_string(p.join("test_curve.json")) else {
+            continue;
+        };
+        let c: Value = serde_json::from_str(&text).unwrap();
+        tasks.push(c["test"]["tasks"].clone());
+        for pt in c["points"].as_array().unwrap() {
+            let r: Vec<f64> = pt["returns"]
+                .as_array()
+                .unwrap()
+                .iter()
+                .map(|v| v.as_f64().unwrap())
+                .collect();
+            assert_eq!(r.len(), 3);
+            let mean = r.iter().sum::<f64>() / 3.0;
+            assert!((mean - pt["mean_return"].as_f64().unwrap()).abs() < 1e-12);
+        }
+    }
+    assert_eq!(tasks.len(), 14);
+    assert!(tasks.windows(2).all(|w| w[0] == w[1]));
+    // The last snapshot's score is the cell's meta-policy scored by reuse on those tasks.
+    let before = top_files(&out);
+    let (_, stderr) = maple_ok(&strs(&q2_args(&out, &cfg, "5")));
+    assert!(stderr.contains("finished earlier"), "{stderr}");
+    assert!(!stderr.contains("snapshot 0: test return"), "{stderr}");
+    assert_eq!(before, top_files(&out), "a rerun writes the same bytes");
+}
+
+#[test]
+fn experiment_q2_killed_mid_cell_resumes_to_the_uninterrupted_result() {
+    let tmp = temp_dir();
+    let cfg = config(tmp.path());
+    let args = |out: &Path| -> Vec<String> {
+        let mut a = q2_args(out, &cfg, "200");
+        let o = a.iter().position(|x| x == "cmaes,trpo").unwrap();
+        a[o] = "racos".into();
+        a.truncate(a.len() - 1); // no --json
+        let k = a.iter().position(|x| x == "--snapshot-every").unwrap();
+        a[k + 1] = "50".into();
+        a
+    };
+    let whole = tmp.path().join("whole");
+    maple_ok(&strs(&args(&whole)));
+    let cut = tmp.path().join("cut");
+    let a = args(&cut);
+    let mut child = maple(&strs(&a))
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::null())
+        .spawn()
+        .unwrap();
+    let cell = cut.join("runs/maple-r-racos-N2-m3-s1");
+    let start = Instant::now();
+    loop {
+        let log = std::fs::read_to_string(cell.join("log.jsonl")).unwrap_or_default();
+        if log.matches("\"run\":\"group-").count() > 120 {
+            break;
+        }
+        assert!(start.elapsed() < Duration::from_secs(120), "never reached group training");
+        if child.try_wait().unwrap().is_some() {
+            panic!("the command finished before it could be killed; make it longer");
+        }
+        std::thread::sleep(Duration::from_millis(5));
+    }
+    child.kill().unwrap();
+    child.wait().unwrap();
+    assert!(!cell.join("summary.json").exists(), "killed inside the cell");
+    let (_, stderr) = run_ok_text(&a);
+    assert!(stderr.contains("resuming from its checkpoint"), "{stderr}");
+    let strip = |d: &Path| {
+        let mut rows = csv_rows(&d.join("q2.csv"));
+        for r in &mut rows[1..] {
+            r[7].clear();
+        }
+        rows
+    };
+    assert_eq!(strip(&whole), strip(&cut));
+    for e in std::fs::read_dir(whole.join("runs")).unwrap() {
+        let name = e.unwrap().file_name();
+        let (w, c) = (whole.join("runs").join(&name), cut.join("runs").join(&name));
+        if w.join("snapshots").exists() {
+            assert_eq!(snapshot_files(&w), snapshot_files(&c), "{name:?}");
+            assert_eq!(read(&w.join("test_curve.json")), read(&c.join("test_curve.json")));
+        }
+    }
+}
+
+fn run_ok_text(a: &[String]) -> (String, String) {
+    maple_ok(&strs(a))
+}
+
+fn q4_args(out: &Path, cfg: &str) -> Vec<String> {
+    [
+        "experiment",
+        "q4",
+        "--env",
+        "PointGoal-v0",
+        "--optimizers",
+        "cmaes",
+        "--seeds",
+        "1,2",
+        "--finetune-iterations",
+        "3",
+        "--test-tasks",
+        "4",
+        "--train-tasks",
+        "6",
+        "--iterations",
+        "15",
+        "--config",
+        cfg,
+        "--out",
+        out.to_str().unwrap(),
+        "--json",
+    ]
+    .iter()
+    .map(|s| s.to_string())
+    .collect()
+}
+
+#[test]
+fn experiment_q4_maple_starts_fine_tuning_above_none_and_a_killed_run_resumes() {
+    let tmp = temp_dir();
+    let cfg = config(tmp.path());
+    let whole = tmp.path().join("whole");
+    let (stdout, _) = maple_ok(&strs(&q4_args(&whole, &cfg)));
+    let table: Value = serde_json::from_str(&stdout).unwrap();
+    for f in [
+        "q4.csv",
+        "q4_table.csv",
+        "q4_table.json",
+        "q4_table.md",
+        "test_tasks.csv",
+        "q4_finetune.svg",
+        "q4_finetune.png",
+    ] {
+        assert!(whole.join(f).is_file(), "{f}");
+    }
+    let rows = csv_rows(&whole.join("q4.csv"));
+    assert_eq!(rows[0].join(","), LONG_HEADER);
+    for m in ["none", "neighbor", "lstm", "maple-p", "maple-r"] {
+        for s in ["1", "2"] {
+            let its: Vec<&str> = rows[1..]
+                .iter()
+                .filter(|r| r[3] == m && r[4] == s)
+                .map(|r| r[5].as_str())
+                .collect();
+            assert_eq!(its, ["0", "1", "2", "3"], "{m}/s{s}");
+        }
+    }
+    // At fine-tune iteration 0, on every seed, MAPLE-P's warm start beats a fresh policy.
+    let at0 = |m: &str, s: &str| -> f64 {
+        rows[1..]
+            .iter()
+            .find(|r| r[3] == m && r[4] == s && r[5] == "0")
+            .unwrap()[8]
+            .parse()
+            .unwrap()
+    };
+    for s in ["1", "2"] {
+        assert!(
+            at0("maple-p", s) > at0("none", s),
+            "seed {s}: maple-p {} vs none {}",
+            at0("maple-p", s),
+            at0("none", s)
+        );
+    }
+    let row = |m: &str| {
+        table["rows"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .find(|r| r["method"] == m)
+            .unwrap()
+            .clone()
+    };
+    assert!(
+        row("maple-p")["first_return_mean"].as_f64().unwrap()
+            > row("none")["first_return_mean"].as_f64().unwrap()
+    );
+
+    // Killed while fine-tuning, the rerun ends with the same curves.
+    let cut = tmp.path().join("cut");
+    let a = q4_args(&cut, &cfg);
+    let mut child = maple(&strs(&a))
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::null())
+        .spawn()
+        .unwrap();
+    let target = cut.join("runs/maple-r-cmaes-N2-m6-s1/finetune.json");
+    let start = Instant::now();
+    while !target.exists() {
+        assert!(start.elapsed() < Duration::from_secs(120), "never fine-tuned");
+        if child.try_wait().unwrap().is_some() {
+            break;
+        }
+        std::thread::sleep(Duration::from_millis(2));
+    }
+    let _ = child.kill();
+    child.wait().unwrap();
+    let (stdout2, _) = maple_ok(&strs(&a));
+    let strip = |d: &Path| {
+        let mut rows = csv_rows(&d.join("q4.csv"));
+        for r in &mut rows[1..] {
+            r[7].clear();
+        }
+        rows
+    };
+    assert_eq!(strip(&whole), strip(&cut));
+    let t2: Value = serde_json::from_str(&stdout2).unwrap();
+    assert_eq!(table["rows"], t2["rows"]);
+}
+
+#[test]
+fn maple_finetune_logs_every_iteration_from_the_warm_start_on_each_task() {
+    let tmp = temp_dir();
+    let run_dir = tmp.path().join("run");
+    maple_ok(&[
+        "train",
+        "--env",
+        "PointGoal-v0",
+        "--method",
+        "maple-r",
+        "--optimizer",
+        "cmaes",
+        "--train-tasks",
+        "4",
+        "--iterations",
+        "4",
+        "--out",
+        run_dir.to_str().unwrap(),
+    ]);
+    let go = |start: &str, opt: &str| -> Value {
+        let (stdout, _) = maple_ok(&[
+            "finetune",
+            "--run",
+            run_dir.to_str().unwrap(),
+            "--test-tasks",
+            "2",
+            "--optimizer",
+            opt,
+            "--iterations",
+            "3",
+            "--start",
+            start,
+            "--json",
+        ]);
+        serde_json::from_str(&stdout).unwrap()
+    };
+    for opt in ["cmaes", "racos", "trpo"] {
+        let j = go("meta", opt);
+        assert_eq!(j["start"], "maple-r");
+        let curves = j["curves"].as_array().unwrap();
+        assert_eq!(curves.len(), 2);
+        for c in curves {
+            let its: Vec<u64> = c
+                .as_array()
+                .unwrap()
+                .iter()
+                .map(|p| p["iteration"].as_u64().unwrap())
+                .collect();
+            assert_eq!(its, [0, 1, 2, 3], "{opt}");
+        }
+        let csv = csv_rows(&run_dir.join(format!("finetune-meta-{opt}-s1.csv")));
+        assert_eq!(csv[0], ["task", "iteration", "env_steps", "wall_s", "return"]);
+        assert_eq!(csv.len(), 1 + 2 * 4);
+    }
+    // The warm start is the same policy whatever the optimizer: iteration 0 agrees.
+    let (c, t) = (go("meta", "cmaes"), go("meta", "trpo"));
+    assert_eq!(c["curves"][0][0]["return"], t["curves"][0][0]["return"]);
+    let none = go("none", "cmaes");
+    assert_eq!(none["start"], "none");
+    // Deterministic: the same command gives the same curves.
+    assert_eq!(go("none", "cmaes")["curves"], none["curves"]);
+    // Bad input is refused with its reason.
+    let (out, _, stderr) = run(maple(&[
+        "finetune",
+        "--run",
+        run_dir.to_str().unwrap(),
+        "--test-tasks",
+        "0",
+        "--optimizer",
+        "cmaes",
+    ]));
+    assert!(!out.status.success());
+    assert!(stderr.contains("--test-tasks"), "{stderr}");
+}

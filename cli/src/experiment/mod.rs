@@ -1,10 +1,15 @@
-//! `maple experiment q1|q3`: the paper's questions as commands, built on the
+//! `maple experiment q1|q2|q3|q4`: the paper's questions as commands, built on the
 //! cells of [`cells`] (one resumable run folder per method, optimizer, seed and
 //! setting) and the files of [`report`].
 //!
 //! - **q1**: training curves (mean return over the training tasks against
 //!   iteration and against env steps) of MAPLE-P, MAPLE-R, LSTM and Single.
 //!   Files: `q1.csv`, `q1_table.{csv,json,md}`, `q1_iterations`, `q1_env_steps`.
+//! - **q2** ([`q2`]): test curves: the meta-policy after iteration 0, K, 2K,
+//!   …, T of its searches (run-folder snapshots), scored on the same unseen
+//!   tasks for MAPLE-P, MAPLE-R, LSTM and Neighbor.
+//! - **q4** ([`q4`]): fine-tuning on unseen tasks from None, Neighbor, LSTM,
+//!   MAPLE-P and MAPLE-R: return against fine-tune iteration.
 //! - **q3**: depth N (MAPLE-P/R), grouping (MAPLE-P/R against NoGrouping-P/R)
 //!   and number of training tasks m (MAPLE-P/R), train and test returns.
 //!   Files: `q3.csv`, `q3_table.{csv,json,md}`, `test_tasks.csv`, `q3_depth`,
@@ -13,6 +18,9 @@
 //! Every figure has one panel per optimizer, mean line and ±std band over seeds.
 
 pub(crate) mod cells;
+mod curves;
+mod q2;
+mod q4;
 pub(crate) mod report;
 pub(crate) mod settings;
 
@@ -35,14 +43,20 @@ const MAX_SWEEP: usize = 64;
 pub enum ExperimentCommand {
     /// Q1: training curves of MAPLE-P, MAPLE-R, LSTM and Single.
     Q1(Q1Args),
+    /// Q2: test curves, the meta-policy after iteration 0, K, 2K, … on unseen tasks.
+    Q2(q2::Q2Args),
     /// Q3: depth N, grouping against NoGrouping, and training-task count m.
     Q3(Q3Args),
+    /// Q4: fine-tuning on unseen tasks from None, Neighbor, LSTM, MAPLE-P and MAPLE-R.
+    Q4(q4::Q4Args),
 }
 
 pub fn run(c: ExperimentCommand) -> anyhow::Result<ExitCode> {
     match c {
         ExperimentCommand::Q1(a) => q1(a),
+        ExperimentCommand::Q2(a) => q2::run(a),
         ExperimentCommand::Q3(a) => q3(a),
+        ExperimentCommand::Q4(a) => q4::run(a),
     }
 }
 

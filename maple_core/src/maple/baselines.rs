@@ -30,6 +30,7 @@ pub fn single(
                     tasks: task_set(factory, &train[i..=i], vec![Vec::new()]),
                     policy: Policy::new(arch.clone(), spec.obs_dim, 0, spec.act_dim),
                     budget: budget.clone(),
+                    snapshots: true,
                 },
                 reporter,
             )
@@ -55,6 +56,7 @@ pub fn lstm(
             tasks: task_set(factory, train, vec![Vec::new(); train.len()]),
             policy: Policy::new(PolicyArch::Lstm { hidden }, spec.obs_dim, 0, spec.act_dim),
             budget: budget.clone(),
+            snapshots: true,
         },
         reporter,
     )

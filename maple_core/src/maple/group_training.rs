@@ -40,6 +40,7 @@ pub fn train_groups(
                     tasks: subset(factory, train, features, &grouping.members(g)),
                     policy: Policy::new(arch.clone(), spec.obs_dim, feature_dim, spec.act_dim),
                     budget: budget.clone(),
+                    snapshots: true,
                 },
                 reporter,
             )

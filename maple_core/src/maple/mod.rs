@@ -20,20 +20,23 @@
 pub mod baselines;
 pub mod classifier;
 pub mod curve;
+pub mod finetune;
 pub mod group_training;
 pub mod grouping;
 pub mod reuse;
 pub mod reward_matrix;
 pub mod run;
+pub mod snapshots;
 pub mod tasks;
 pub mod trails;
 
 pub use classifier::GroupClassifier;
 pub use curve::TrainingCurve;
 pub use grouping::Grouping;
-pub use reuse::{ReuseResult, reuse};
+pub use reuse::{Assignment, ReuseResult, assign, reuse};
 pub use reward_matrix::RewardMatrix;
 pub use run::{CompletedSearch, MakeOptimizer, Run};
+pub use snapshots::{MetaSnapshot, PolicySnapshot};
 pub use trails::Prototype;
 
 use crate::artifact::{MetaPolicy, TrainedPolicy};
@@ -143,6 +146,10 @@ pub struct MapleConfig {
     pub seed: u64,
     /// Seconds between checkpoints within a run (0 = every iteration; default 30).
     pub checkpoint_secs: f64,
+    /// K: keep the meta-policy as it stands at iteration 0 and after every
+    /// K-th iteration of its searches (group, Single, LSTM), for Q2's test
+    /// curves (0 = off, the default; see [`snapshots`]).
+    pub snapshot_every: u64,
 }
 
 impl Default for MapleConfig {
@@ -162,6 +169,7 @@ impl Default for MapleConfig {
             problem: PolicyProblemConfig::default(),
             seed: 0,
             checkpoint_secs: 30.0,
+            snapshot_every: 0,
         }
     }
 }
@@ -233,6 +241,9 @@ pub struct TrainOutcome {
     pub stage_times: StageTimes,
     /// Every search of the run, by label.
     pub searches: BTreeMap<String, CompletedSearch>,
+    /// The meta-policy at iteration 0, K, 2K, …, T (empty unless `snapshot_every` > 0).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub snapshots: Vec<MetaSnapshot>,
 }
 
 /// The MAPLE trainer over one env.
@@ -288,7 +299,8 @@ impl<'a> Trainer<'a> {
             config.problem.clone(),
             config.checkpoint_secs,
             make_optimizer,
-        );
+        )
+        .with_snapshots(config.snapshot_every);
         Ok(Self {
             config,
             factory,
@@ -504,6 +516,24 @@ impl<'a> Trainer<'a> {
             },
             eval_episodes: cfg.eval_episodes,
         };
+        // The meta-policy at each snapshot iteration: the searches in policy order.
+        let policy_labels: Vec<String> = match cfg.method {
+            Method::Untrained => Vec::new(),
+            _ => curve_parts.iter().map(|(l, _)| l.clone()).collect(),
+        };
+        let base_steps = matrix_steps
+            + searches
+                .iter()
+                .filter(|(l, _)| !policy_labels.contains(l))
+                .map(|(_, r)| r.counts.env_steps)
+                .sum::<u64>();
+        let snapshots = snapshots::assemble(
+            cfg.snapshot_every,
+            &meta,
+            &searches,
+            &policy_labels,
+            base_steps,
+        );
         Ok(TrainOutcome {
             meta,
             reward_matrix,
@@ -513,6 +543,7 @@ impl<'a> Trainer<'a> {
             counts,
             stage_times: times,
             searches,
+            snapshots,
         })
     }
 }

@@ -40,17 +40,17 @@ pub fn group_classifier(meta: &MetaPolicy, method: Method) -> GroupClassifier {
     }
 }
 
-/// Reuse a meta-policy on unseen `tasks`. Returns are means over `episodes`
-/// deterministic episodes with seeds from `seed` (label `test-episode`, index =
-/// task); MAPLE-R's prototype episodes use label `reuse-prototypes`. Also
-/// returns the env steps taken.
-pub fn reuse(
-    meta: &MetaPolicy,
-    factory: Arc<dyn EnvFactory>,
-    tasks: &[Vec<f64>],
-    episodes: usize,
-    seed: u64,
-) -> Result<(Vec<ReuseResult>, u64), MapleError> {
+/// Which policy of a meta-policy runs on an unseen task, with the feature
+/// its input is joined with.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Assignment {
+    /// The group (or, for Single/Neighbor, the training task) whose policy runs.
+    pub group: usize,
+    /// The task feature (normalised τ for P, reward vector for R, empty otherwise).
+    pub feature: Vec<f64>,
+}
+
+fn method_of(meta: &MetaPolicy, factory: &Arc<dyn EnvFactory>) -> Result<Method, MapleError> {
     let method = Method::from_name(&meta.method)
         .ok_or_else(|| MapleError::Config(format!("unknown method `{}`", meta.method)))?;
     if factory.spec().id != meta.env_id {
@@ -60,20 +60,34 @@ pub fn reuse(
             factory.spec().id
         )));
     }
-    let set = Arc::new(TaskSet::new(
-        factory,
-        tasks
-            .iter()
-            .map(|t| Task {
-                params: t.clone(),
-                feature: Vec::new(),
-            })
-            .collect(),
-    ));
+    Ok(method)
+}
+
+/// Assign each of `tasks` its policy (MAPLE-P: Ψ(τ̂); MAPLE-R: the stored
+/// prototypes' returns v, Ψ(v), prototype episodes seeded from `seed` under
+/// label `reuse-prototypes`; Single: the nearest training task). Also
+/// returns the env steps taken (MAPLE-R's prototype episodes).
+pub fn assign(
+    meta: &MetaPolicy,
+    factory: Arc<dyn EnvFactory>,
+    tasks: &[Vec<f64>],
+    seed: u64,
+) -> Result<(Vec<Assignment>, u64), MapleError> {
+    let method = method_of(meta, &factory)?;
     let mut steps = 0u64;
     // The task feature of every test task: what its policy takes as input.
     let features: Vec<Vec<f64>> = match method {
         Method::MapleR | Method::NogroupingR => {
+            let set = TaskSet::new(
+                factory,
+                tasks
+                    .iter()
+                    .map(|t| Task {
+                        params: t.clone(),
+                        feature: Vec::new(),
+                    })
+                    .collect(),
+            );
             let m = RewardMatrix::evaluate(
                 &set,
                 &meta.prototypes,
@@ -90,24 +104,49 @@ pub fn reuse(
         _ => vec![Vec::new(); tasks.len()],
     };
     let psi = group_classifier(meta, method);
-    // What Ψ looks at: the feature, or for Neighbor the normalised parameters.
-    let key = |i: usize| match method {
-        Method::Single => meta.distribution.normalize(&tasks[i]),
-        _ => features[i].clone(),
-    };
+    let assigned = features
+        .into_iter()
+        .enumerate()
+        .map(|(i, feature)| {
+            // What Ψ looks at: the feature, or for Neighbor the normalised parameters.
+            let group = match method {
+                Method::Single => psi.predict(&meta.distribution.normalize(&tasks[i]))?,
+                _ => psi.predict(&feature)?,
+            };
+            if group >= meta.policies.len() {
+                return Err(MapleError::Grouping(format!(
+                    "group {group} has no policy in the meta-policy file"
+                )));
+            }
+            Ok(Assignment { group, feature })
+        })
+        .collect::<Result<Vec<_>, MapleError>>()?;
+    Ok((assigned, steps))
+}
+
+/// Reuse a meta-policy on unseen `tasks`. Returns are means over `episodes`
+/// deterministic episodes with seeds from `seed` (label `test-episode`, index =
+/// task); MAPLE-R's prototype episodes use label `reuse-prototypes`. Also
+/// returns the env steps taken.
+pub fn reuse(
+    meta: &MetaPolicy,
+    factory: Arc<dyn EnvFactory>,
+    tasks: &[Vec<f64>],
+    episodes: usize,
+    seed: u64,
+) -> Result<(Vec<ReuseResult>, u64), MapleError> {
+    let (assigned, mut steps) = assign(meta, factory.clone(), tasks, seed)?;
     // Every test task in parallel, collected in order (results do not depend on threads).
     let scored: Vec<(ReuseResult, u64)> = (0..tasks.len())
         .into_par_iter()
         .map(|i| -> Result<(ReuseResult, u64), MapleError> {
-            let g = psi.predict(&key(i))?;
-            let p = meta.policies.get(g).ok_or_else(|| {
-                MapleError::Grouping(format!("group {g} has no policy in the meta-policy file"))
-            })?;
+            let Assignment { group: g, feature } = &assigned[i];
+            let p = &meta.policies[*g];
             let one = TaskSet::new(
-                set.factory().clone(),
+                factory.clone(),
                 vec![Task {
                     params: tasks[i].clone(),
-                    feature: features[i].clone(),
+                    feature: feature.clone(),
                 }],
             );
             let (rets, s) = evaluate_on_tasks(
@@ -115,14 +154,14 @@ pub fn reuse(
                 &p.policy,
                 &p.params,
                 &p.normalizer,
-                &features[i..=i],
+                std::slice::from_ref(feature),
                 episodes,
                 seed::derive(seed, "test-episode", i as u64),
             )?;
             Ok((
                 ReuseResult {
                     params: tasks[i].clone(),
-                    group: g,
+                    group: *g,
                     ret: rets[0],
                 },
                 s,

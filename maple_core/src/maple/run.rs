@@ -27,6 +27,34 @@ use std::sync::Arc;
 use std::time::Duration;
 
 use super::reward_matrix::RewardMatrix;
+use super::snapshots::{PolicySnapshot, SnapshotKeeper};
+use crate::search::Objective as _;
+use std::cell::RefCell;
+
+/// The policy a fresh search of `make`'s optimizer (seed `optimizer_seed`)
+/// starts from on `problem`, before any update: the optimizer's
+/// [`Optimizer::current`] after its `init` (CMA-ES's mean, TRPO's initial
+/// weights), else the problem's initial point (RACOS, whose first sample it
+/// is), with the problem's normaliser. `init` evaluates nothing, so this
+/// costs no episode and the probe is thrown away.
+pub fn starting_policy(
+    make: &MakeOptimizer<'_>,
+    optimizer_seed: u64,
+    budget: &Budget,
+    mut problem: PolicyProblem,
+) -> Result<TrainedPolicy, SearchError> {
+    let mut probe = make(optimizer_seed, budget)?;
+    probe.init(&mut problem)?;
+    let params = probe
+        .current()
+        .map(<[f64]>::to_vec)
+        .unwrap_or_else(|| problem.initial_point());
+    Ok(TrainedPolicy {
+        policy: problem.policy_ref().clone(),
+        normalizer: problem.normalizer().clone(),
+        params,
+    })
+}
 
 /// Makes the optimizer of a search from its seed and its budget (the CLI maps
 /// names to backends; RACOS sizes its sets from the budget, as ZOOpt's `auto_set`).
@@ -41,6 +69,10 @@ pub struct CompletedSearch {
     pub counts: Counts,
     pub stop_reason: String,
     pub wall_time: f64,
+    /// Its solution at iteration 0 and every `snapshot_every` iterations
+    /// (empty when snapshots are off, and then absent from the checkpoint).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub snapshots: Vec<PolicySnapshot>,
 }
 
 /// The search a checkpoint interrupted. Where it stood (iteration, wall
@@ -52,6 +84,8 @@ struct InProgress {
     optimizer: serde_json::Value,
     problem: ProblemState,
     history: Vec<IterRecord>,
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    snapshots: Vec<PolicySnapshot>,
 }
 
 /// Everything needed to resume: finished searches, the reward matrix, the current search.
@@ -75,6 +109,9 @@ pub struct SearchSpec<'s> {
     pub tasks: Arc<TaskSet>,
     pub policy: Policy,
     pub budget: Budget,
+    /// Keep snapshots of this search when the run takes them (the searches
+    /// that make the meta-policy; not the prototypes).
+    pub snapshots: bool,
 }
 
 /// A run folder's searches, log and checkpoint.
@@ -85,6 +122,7 @@ pub struct Run<'a> {
     checkpoint_every: Duration,
     make_optimizer: &'a MakeOptimizer<'a>,
     checkpoint: Checkpoint,
+    snapshot_every: u64,
 }
 
 impl<'a> Run<'a> {
@@ -106,7 +144,15 @@ impl<'a> Run<'a> {
                 version: CHECKPOINT_VERSION,
                 ..Checkpoint::default()
             },
+            snapshot_every: 0,
         }
+    }
+
+    /// Keep snapshots every `every` iterations of the searches that ask for
+    /// them (0 = none, the default; see [`super::snapshots`]).
+    pub fn with_snapshots(mut self, every: u64) -> Self {
+        self.snapshot_every = every;
+        self
     }
 
     /// Every finished search so far, by label.
@@ -196,24 +242,59 @@ impl<'a> Run<'a> {
             .policy
             .init_params(&mut seed::rng(search_seed, "init", 0));
         let mut problem = PolicyProblem::new(
-            spec.tasks,
+            spec.tasks.clone(),
             spec.policy.clone(),
             initial,
             self.problem.clone(),
             seed::derive(search_seed, "problem", 0),
         );
+        let optimizer_seed = seed::derive(search_seed, "optimizer", 0);
         let mut optimizer =
-            (self.make_optimizer)(seed::derive(search_seed, "optimizer", 0), &spec.budget)
-                .map_err(search_err)?;
+            (self.make_optimizer)(optimizer_seed, &spec.budget).map_err(search_err)?;
+        let every = if spec.snapshots {
+            self.snapshot_every
+        } else {
+            0
+        };
         // Searches happen in a fixed order, so the interrupted one is the first unfinished one.
         let resumed = self.checkpoint.current.take_if(|cur| cur.label == label);
-        let history = match resumed {
+        let (history, kept) = match resumed {
             Some(cur) => {
                 optimizer.load_state(cur.optimizer).map_err(search_err)?;
                 problem.restore(cur.problem);
-                cur.history
+                (cur.history, cur.snapshots)
             }
-            None => Vec::new(),
+            None if every > 0 => {
+                // Iteration 0: what the optimizer starts from, before any update.
+                let fresh = PolicyProblem::new(
+                    spec.tasks.clone(),
+                    spec.policy.clone(),
+                    problem.initial_point(),
+                    self.problem.clone(),
+                    seed::derive(search_seed, "problem", 0),
+                );
+                let start = starting_policy(
+                    self.make_optimizer,
+                    optimizer_seed,
+                    &spec.budget,
+                    fresh,
+                )
+                .map_err(search_err)?;
+                (
+                    Vec::new(),
+                    vec![PolicySnapshot {
+                        iteration: 0,
+                        policy: start,
+                    }],
+                )
+            }
+            None => (Vec::new(), Vec::new()),
+        };
+        let kept = RefCell::new(kept);
+        let mut keeper = SnapshotKeeper {
+            every,
+            policy: spec.policy.clone(),
+            kept: &kept,
         };
         reporter.begin_run(
             label,
@@ -230,9 +311,13 @@ impl<'a> Run<'a> {
             path: self.checkpoint_path(),
             log: self.log_path(),
             checkpoint: &mut self.checkpoint,
+            snapshots: &kept,
         };
-        let result = Executor::new(spec.budget)
-            .observe(&mut log)
+        let mut executor = Executor::new(spec.budget).observe(&mut log);
+        if every > 0 {
+            executor = executor.observe(&mut keeper);
+        }
+        let result = executor
             .checkpoint(&mut saver, self.checkpoint_every)
             .resume(history)
             .optimize(optimizer.as_mut(), &mut problem)
@@ -250,6 +335,7 @@ impl<'a> Run<'a> {
             counts: result.counts,
             stop_reason: result.stop_reason.to_string(),
             wall_time: result.wall_time,
+            snapshots: kept.into_inner(),
         };
         self.checkpoint.current = None;
         self.checkpoint
@@ -317,6 +403,7 @@ struct CheckpointSaver<'l, 'c> {
     path: PathBuf,
     log: PathBuf,
     checkpoint: &'c mut Checkpoint,
+    snapshots: &'c RefCell<Vec<PolicySnapshot>>,
 }
 
 impl Checkpointer for CheckpointSaver<'_, '_> {
@@ -336,6 +423,7 @@ impl Checkpointer for CheckpointSaver<'_, '_> {
             optimizer: snapshot.optimizer,
             problem,
             history: snapshot.history.to_vec(),
+            snapshots: self.snapshots.borrow().clone(),
         });
         self.checkpoint.log_bytes = std::fs::metadata(&self.log)
             .map(|m| m.len())

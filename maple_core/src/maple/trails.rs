@@ -39,6 +39,7 @@ pub fn shallow_trails(
                     tasks: task_set(factory, &train[i..=i], vec![Vec::new()]),
                     policy: Policy::new(arch.clone(), spec.obs_dim, 0, spec.act_dim),
                     budget: Budget::iterations(depth),
+                    snapshots: false,
                 },
                 reporter,
             )?;

@@ -1073,6 +1073,13 @@ impl Optimizer for Trpo {
         Some((&st.params, st.last_cost?))
     }
 
+    /// The policy mean, also after `init` and before the first iteration (the
+    /// orthogonal init or the warm start): iteration 0 of a snapshot series or
+    /// of a fine-tuning curve. After any iteration it is `solution`'s.
+    fn current(&self) -> Option<&[f64]> {
+        self.state.as_ref().map(|st| st.params.as_slice())
+    }
+
     fn save_state(&self) -> Result<serde_json::Value, SearchError> {
         serde_json::to_value(&self.state).map_err(|e| SearchError::State(e.to_string()))
     }

@@ -1,0 +1,267 @@
+//! `maple experiment q4`: fine-tuning. The cells MAPLE-P, MAPLE-R, LSTM and
+//! Single train as in Q1; then on every one of the experiment's unseen test
+//! tasks a single-task search with the cell's optimizer starts from the
+//! policy the cell's meta-policy picks (Single's: Neighbor), and from None (a
+//! fresh policy, no training), and logs the deterministic return of its
+//! current solution per fine-tune iteration (0 = the start). Curves are kept
+//! per cell in `finetune.json`, one task at a time, so a killed run resumes
+//! with the tasks it had finished (an interrupted fine-tune restarts; it is
+//! deterministic). Files: `q4.csv`, `q4_table.{csv,json,md}`,
+//! `test_tasks.csv`, `q4_finetune` (SVG and PNG).
+
+use super::cells::{self, Cell, TestTasks};
+use super::{CommonArgs, TEST_LABEL, curves};
+use crate::config::{MethodName, RunConfig};
+use crate::finetune::{Start, finetune_one, mean_curve};
+use anyhow::Context;
+use maple_core::artifact::MetaPolicy;
+use maple_core::maple::finetune::{FinetunePoint, WarmStart, fresh_start};
+use serde::{Deserialize, Serialize};
+use std::path::Path;
+use std::process::ExitCode;
+
+/// Q4: return against fine-tune iteration from each warm start.
+#[derive(clap::Args)]
+pub struct Q4Args {
+    #[command(flatten)]
+    common: CommonArgs,
+    /// Fine-tune iterations on each test task.
+    #[arg(long, default_value_t = 10)]
+    finetune_iterations: u64,
+    /// Unseen test tasks, drawn once and shared by every cell.
+    #[arg(long, default_value_t = 10)]
+    test_tasks: usize,
+    /// Seed of the test tasks, MAPLE-R's prototype episodes on them, and the fine-tunes.
+    #[arg(long, default_value_t = 1)]
+    test_seed: u64,
+}
+
+const METHODS: [MethodName; 4] = [
+    MethodName::MapleP,
+    MethodName::MapleR,
+    MethodName::Lstm,
+    MethodName::Single,
+];
+
+const COLUMN: &str = "finetune_return";
+const MEANING: &str = "deterministic return of the fine-tune's current solution on fresh seeds, mean over the unseen test tasks, after this fine-tune iteration (0 = the warm start before any update); env_steps and wall_s: the fine-tune's so far, mean over tasks";
+
+/// A cell's fine-tunes (`finetune.json`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+struct Finetunes {
+    test: TestTasks,
+    optimizer: String,
+    iterations: u64,
+    /// One curve per test task, in order (the first `curves.len()` tasks done).
+    curves: Vec<Vec<FinetunePoint>>,
+}
+
+fn label(m: MethodName) -> String {
+    match m {
+        MethodName::Single => "neighbor".into(),
+        m => m.to_string(),
+    }
+}
+
+pub(super) fn run(a: Q4Args) -> anyhow::Result<ExitCode> {
+    let c = &a.common;
+    let (base, optimizers) = c.check()?;
+    anyhow::ensure!(
+        a.finetune_iterations <= crate::finetune::MAX_ITERATIONS,
+        "--finetune-iterations must be at most {}, not {}",
+        crate::finetune::MAX_ITERATIONS,
+        a.finetune_iterations
+    );
+    let test = cells::draw_test_tasks(
+        &base,
+        &c.plugins,
+        a.test_tasks,
+        a.test_seed,
+        TEST_LABEL,
+        1,
+    )?;
+    let mut list = Vec::new();
+    for &o in &optimizers {
+        for m in METHODS {
+            for &s in &c.seeds {
+                list.push(Cell::new(&base, m, o, s));
+            }
+        }
+    }
+    let runner = c.runner();
+    let results = runner.run(&list, None)?;
+    let registry = crate::plugins::registry(&c.plugins)?;
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(base.threads)
+        .build()
+        .context("cannot start worker threads")?;
+    let runs = runner.out.join("runs");
+
+    // (cell, start): None first for each optimizer and seed, then the trained cells.
+    let mut jobs: Vec<(Cell, Result<(), String>, Start)> = Vec::new();
+    for &o in &optimizers {
+        for &s in &c.seeds {
+            jobs.push((Cell::new(&base, MethodName::Untrained, o, s), Ok(()), Start::None));
+        }
+        for r in results.iter().filter(|r| r.cell.cfg.optimizer == o) {
+            jobs.push((r.cell.clone(), r.outcome.as_ref().map(|_| ()).map_err(Clone::clone), Start::Meta));
+        }
+    }
+    let n = jobs.len();
+    let mut all = Vec::new();
+    for (i, (cell, ok, start)) in jobs.iter().enumerate() {
+        let tag = format!("[finetune {}/{n}] {}", i + 1, cell.name);
+        let points = match ok {
+            Err(reason) => Err(reason.clone()),
+            Ok(()) => {
+                let curves = finetune_cell(
+                    &runs.join(&cell.name),
+                    &cell.cfg,
+                    *start,
+                    &test,
+                    a.finetune_iterations,
+                    &registry,
+                    &pool,
+                    &tag,
+                )?;
+                Ok(mean_curve(&curves)
+                    .into_iter()
+                    .map(|(t, steps, wall, ret)| curves::Point {
+                        iteration: t,
+                        env_steps: steps.round() as u64,
+                        wall_s: Some(wall),
+                        ret,
+                    })
+                    .collect())
+            }
+        };
+        all.push(curves::SeedCurve {
+            cfg: cell.cfg.clone(),
+            method: label(cell.cfg.method),
+            points,
+        });
+    }
+
+    let names = crate::bench_compare::param_names(&base, &c.plugins)?;
+    super::report::write_test_tasks(&c.out.join("test_tasks.csv"), &names, &test)?;
+    curves::write_long(&c.out.join("q4.csv"), "q4", COLUMN, MEANING, &all)?;
+    let scale = format!(
+        "m = {}, N = {}, T ≤ {}, {} fine-tune iterations, {} unseen test tasks, {} seeds",
+        base.train_tasks,
+        base.depth,
+        base.iterations,
+        a.finetune_iterations,
+        a.test_tasks,
+        c.seeds.len()
+    );
+    let mut header = super::header("q4", c, &base);
+    header["finetune_iterations"] = serde_json::json!(a.finetune_iterations);
+    header["test_tasks"] = serde_json::json!(a.test_tasks);
+    header["test_seed"] = serde_json::json!(a.test_seed);
+    let json = curves::write_table(
+        &c.out.join("q4_table"),
+        &format!(
+            "Q4 on {}: fine-tuning, return at the start and at the last fine-tune iteration ({scale})",
+            c.env
+        ),
+        header,
+        &all,
+    )?;
+    curves::figure(
+        &format!("Q4 on {}: fine-tuning on unseen tasks ({scale})", c.env),
+        "fine-tune iteration",
+        "mean return over unseen test tasks (mean ± std over seeds)",
+        &all,
+    )
+    .save(&c.out.join("q4_finetune"))?;
+    c.finish(&json, "q4_table.md")
+}
+
+/// The fine-tunes of one cell on every test task, from `finetune.json` as
+/// far as it got on the same tasks and settings, the rest computed (and the
+/// file rewritten after each task).
+#[allow(clippy::too_many_arguments)]
+fn finetune_cell(
+    dir: &Path,
+    cfg: &RunConfig,
+    start: Start,
+    test: &TestTasks,
+    iterations: u64,
+    registry: &maple_env_host::Registry,
+    pool: &rayon::ThreadPool,
+    tag: &str,
+) -> anyhow::Result<Vec<Vec<FinetunePoint>>> {
+    std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
+    let path = dir.join("finetune.json");
+    let optimizer = cfg.optimizer.to_string();
+    let mut done = std::fs::read_to_string(&path)
+        .ok()
+        .and_then(|t| serde_json::from_str::<Finetunes>(&t).ok())
+        .filter(|f| f.test == *test && f.optimizer == optimizer && f.iterations == iterations)
+        .unwrap_or(Finetunes {
+            test: test.clone(),
+            optimizer,
+            iterations,
+            curves: Vec::new(),
+        });
+    if done.curves.len() >= test.tasks.len() {
+        done.curves.truncate(test.tasks.len());
+        eprintln!("{tag}: fine-tuned earlier, read back");
+        return Ok(done.curves);
+    }
+    let factory = cfg.factory(registry)?;
+    let resolved = cfg.resolve()?;
+    let meta = match start {
+        Start::Meta => Some(MetaPolicy::load(&dir.join("meta_policy.json"))?),
+        Start::None => None,
+    };
+    let warm: Vec<WarmStart> = match &meta {
+        Some(m) => pool.install(|| warm_starts(m.clone(), &factory, &test.tasks, test.seed))?,
+        None => (0..test.tasks.len())
+            .map(|i| {
+                fresh_start(
+                    &factory,
+                    &cfg.policy.0,
+                    cfg.problem.normalize_obs,
+                    cfg.seed,
+                    i as u64,
+                )
+            })
+            .collect(),
+    };
+    for i in done.curves.len()..test.tasks.len() {
+        let curve = pool
+            .install(|| {
+                finetune_one(
+                    factory.clone(),
+                    &resolved.backend,
+                    &warm[i],
+                    start == Start::None,
+                    &test.tasks[i],
+                    iterations,
+                    &cfg.problem,
+                    cfg.seed,
+                    i as u64,
+                )
+            })
+            .with_context(|| format!("fine-tuning {} on test task {i}", dir.display()))?;
+        eprintln!(
+            "{tag}: test task {i}: return {:.2} at iteration 0, {:.2} at {}",
+            curve[0].ret,
+            curve[curve.len() - 1].ret,
+            curve[curve.len() - 1].iteration
+        );
+        done.curves.push(curve);
+        crate::train::write(&path, &serde_json::to_string_pretty(&done)?)?;
+    }
+    Ok(done.curves)
+}
+
+fn warm_starts(
+    meta: MetaPolicy,
+    factory: &std::sync::Arc<dyn maple_core::env::EnvFactory>,
+    tasks: &[Vec<f64>],
+    seed: u64,
+) -> anyhow::Result<Vec<WarmStart>> {
+    Ok(maple_core::maple::finetune::warm_starts(&meta, factory.clone(), tasks, seed)?.0)
+}
