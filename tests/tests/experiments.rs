@@ -690,10 +690,19 @@ fn snapshots_leave_training_unchanged_and_the_last_is_the_meta_policy() {
             "iter-0005.json"
         ]
     );
-    // Taking snapshots changes nothing the run learns.
-    for f in ["returns.csv", "runs.csv", "train_tasks.csv", "reward_matrix.csv"] {
+    // Taking snapshots changes nothing the run learns (wall times aside).
+    for f in ["returns.csv", "train_tasks.csv", "reward_matrix.csv"] {
         assert_eq!(read(&off.join(f)), read(&on.join(f)), "{f}");
     }
+    let no_wall = |d: &Path| {
+        let mut rows = csv_rows(&d.join("runs.csv"));
+        assert_eq!(rows[0].last().unwrap(), "wall_time");
+        for r in &mut rows {
+            r.pop();
+        }
+        rows
+    };
+    assert_eq!(no_wall(&off), no_wall(&on));
     let mut meta_off = payload(&off.join("meta_policy.json"));
     let mut meta_on = payload(&on.join("meta_policy.json"));
     meta_off["config"] = Value::Null;
