@@ -219,7 +219,15 @@ pub fn run(a: FinetuneArgs) -> anyhow::Result<ExitCode> {
         );
         curves.push(curve);
     }
-    write_outputs(&csv_path, &json_path, &a, &meta, &start_name, &tasks, &curves)
+    write_outputs(
+        &csv_path,
+        &json_path,
+        &a,
+        &meta,
+        &start_name,
+        &tasks,
+        &curves,
+    )
 }
 
 /// The per-iteration mean over tasks: (iteration, mean env steps, mean return).

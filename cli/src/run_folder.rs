@@ -262,6 +262,35 @@ fn train_tasks_csv(names: &[&str], out: &TrainOutcome) -> anyhow::Result<CsvFile
     Ok(csv)
 }
 
+/// The snapshot file of iteration `t` inside a run folder.
+pub(crate) fn snapshot_path(dir: &Path, t: u64) -> std::path::PathBuf {
+    dir.join("snapshots").join(format!("iter-{t:04}.json"))
+}
+
+/// `snapshots/`: one meta-policy file per snapshot iteration and an index
+/// (nothing when the run took no snapshots).
+fn write_snapshots(dir: &Path, out: &TrainOutcome) -> anyhow::Result<()> {
+    if out.snapshots.is_empty() {
+        return Ok(());
+    }
+    let sub = dir.join("snapshots");
+    std::fs::create_dir_all(&sub)
+        .map_err(|e| anyhow::anyhow!("cannot create {}: {e}", sub.display()))?;
+    let mut index = CsvFile::new(["iteration", "env_steps", "file"])?;
+    for s in &out.snapshots {
+        let path = snapshot_path(dir, s.iteration);
+        s.meta.save(&path)?;
+        index.row([
+            s.iteration.to_string(),
+            s.env_steps.to_string(),
+            path.file_name()
+                .map(|n| n.to_string_lossy().into_owned())
+                .unwrap_or_default(),
+        ])?;
+    }
+    index.write(&sub.join("index.csv"))
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -314,6 +343,7 @@ mod tests {
             },
             stage_times: StageTimes::default(),
             searches: Default::default(),
+            snapshots: Vec::new(),
         }
     }
 
@@ -406,33 +436,4 @@ mod tests {
         let legend = |g: &str| svg.contains(&format!("\n{g}\n</text>"));
         assert!(legend("group 0") && legend("group 1") && !legend("group 2"));
     }
-}
-
-/// The snapshot file of iteration `t` inside a run folder.
-pub(crate) fn snapshot_path(dir: &Path, t: u64) -> std::path::PathBuf {
-    dir.join("snapshots").join(format!("iter-{t:04}.json"))
-}
-
-/// `snapshots/`: one meta-policy file per snapshot iteration and an index
-/// (nothing when the run took no snapshots).
-fn write_snapshots(dir: &Path, out: &TrainOutcome) -> anyhow::Result<()> {
-    if out.snapshots.is_empty() {
-        return Ok(());
-    }
-    let sub = dir.join("snapshots");
-    std::fs::create_dir_all(&sub)
-        .map_err(|e| anyhow::anyhow!("cannot create {}: {e}", sub.display()))?;
-    let mut index = CsvFile::new(["iteration", "env_steps", "file"])?;
-    for s in &out.snapshots {
-        let path = snapshot_path(dir, s.iteration);
-        s.meta.save(&path)?;
-        index.row([
-            s.iteration.to_string(),
-            s.env_steps.to_string(),
-            path.file_name()
-                .map(|n| n.to_string_lossy().into_owned())
-                .unwrap_or_default(),
-        ])?;
-    }
-    index.write(&sub.join("index.csv"))
 }

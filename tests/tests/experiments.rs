@@ -714,7 +714,10 @@ fn snapshots_leave_training_unchanged_and_the_last_is_the_meta_policy() {
         read(&on.join("meta_policy.json"))
     );
     let first = payload(&on.join("snapshots/iter-0000.json"));
-    assert_ne!(first["policies"], payload(&on.join("meta_policy.json"))["policies"]);
+    assert_ne!(
+        first["policies"],
+        payload(&on.join("meta_policy.json"))["policies"]
+    );
     // A snapshot is a meta-policy file `maple reuse` reads.
     let reuse_dir = tmp.path().join("reuse");
     std::fs::create_dir_all(&reuse_dir).unwrap();
@@ -724,7 +727,13 @@ fn snapshots_leave_training_unchanged_and_the_last_is_the_meta_policy() {
         reuse_dir.join("meta_policy.json"),
     )
     .unwrap();
-    maple_ok(&["reuse", "--run", reuse_dir.to_str().unwrap(), "--test-tasks", "2"]);
+    maple_ok(&[
+        "reuse",
+        "--run",
+        reuse_dir.to_str().unwrap(),
+        "--test-tasks",
+        "2",
+    ]);
 }
 
 fn q2_args(out: &Path, cfg: &str, iterations: &str) -> Vec<String> {
@@ -863,7 +872,10 @@ fn experiment_q2_killed_mid_cell_resumes_to_the_uninterrupted_result() {
         if log.matches("\"run\":\"group-").count() > 120 {
             break;
         }
-        assert!(start.elapsed() < Duration::from_secs(120), "never reached group training");
+        assert!(
+            start.elapsed() < Duration::from_secs(120),
+            "never reached group training"
+        );
         if child.try_wait().unwrap().is_some() {
             panic!("the command finished before it could be killed; make it longer");
         }
@@ -871,7 +883,10 @@ fn experiment_q2_killed_mid_cell_resumes_to_the_uninterrupted_result() {
     }
     child.kill().unwrap();
     child.wait().unwrap();
-    assert!(!cell.join("summary.json").exists(), "killed inside the cell");
+    assert!(
+        !cell.join("summary.json").exists(),
+        "killed inside the cell"
+    );
     let (_, stderr) = run_ok_text(&a);
     assert!(stderr.contains("resuming from its checkpoint"), "{stderr}");
     let strip = |d: &Path| {
@@ -887,7 +902,10 @@ fn experiment_q2_killed_mid_cell_resumes_to_the_uninterrupted_result() {
         let (w, c) = (whole.join("runs").join(&name), cut.join("runs").join(&name));
         if w.join("snapshots").exists() {
             assert_eq!(snapshot_files(&w), snapshot_files(&c), "{name:?}");
-            assert_eq!(read(&w.join("test_curve.json")), read(&c.join("test_curve.json")));
+            assert_eq!(
+                read(&w.join("test_curve.json")),
+                read(&c.join("test_curve.json"))
+            );
         }
     }
 }
@@ -997,7 +1015,10 @@ fn experiment_q4_maple_starts_fine_tuning_above_none_and_a_killed_run_resumes() 
     let target = cut.join("runs/maple-r-cmaes-N2-m6-s1/finetune.json");
     let start = Instant::now();
     while !target.exists() {
-        assert!(start.elapsed() < Duration::from_secs(120), "never fine-tuned");
+        assert!(
+            start.elapsed() < Duration::from_secs(120),
+            "never fine-tuned"
+        );
         if child.try_wait().unwrap().is_some() {
             break;
         }
@@ -1069,7 +1090,10 @@ fn maple_finetune_logs_every_iteration_from_the_warm_start_on_each_task() {
             assert_eq!(its, [0, 1, 2, 3], "{opt}");
         }
         let csv = csv_rows(&run_dir.join(format!("finetune-meta-{opt}-s1.csv")));
-        assert_eq!(csv[0], ["task", "iteration", "env_steps", "wall_s", "return"]);
+        assert_eq!(
+            csv[0],
+            ["task", "iteration", "env_steps", "wall_s", "return"]
+        );
         assert_eq!(csv.len(), 1 + 2 * 4);
     }
     // The warm start is the same policy whatever the optimizer: iteration 0 agrees.

@@ -107,10 +107,7 @@ fn rows(curves: &[SeedCurve]) -> Vec<CurveRow> {
             };
             let first = at(&|p| &p[0]);
             let last = at(&|p| &p[p.len() - 1]);
-            let steps: Vec<f64> = ok
-                .iter()
-                .map(|p| p[p.len() - 1].env_steps as f64)
-                .collect();
+            let steps: Vec<f64> = ok.iter().map(|p| p[p.len() - 1].env_steps as f64).collect();
             CurveRow {
                 method: k.0,
                 optimizer: k.1,

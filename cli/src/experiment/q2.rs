@@ -219,9 +219,11 @@ fn score_snapshots(
             points: Vec::new(),
         });
     let index = snapshot_index(dir)?;
-    curve
-        .points
-        .retain(|p| index.iter().any(|&(t, s)| t == p.iteration && s == p.env_steps));
+    curve.points.retain(|p| {
+        index
+            .iter()
+            .any(|&(t, s)| t == p.iteration && s == p.env_steps)
+    });
     for &(t, steps) in &index {
         if curve.points.iter().any(|p| p.iteration == t) {
             continue;

@@ -72,14 +72,7 @@ pub(super) fn run(a: Q4Args) -> anyhow::Result<ExitCode> {
         crate::finetune::MAX_ITERATIONS,
         a.finetune_iterations
     );
-    let test = cells::draw_test_tasks(
-        &base,
-        &c.plugins,
-        a.test_tasks,
-        a.test_seed,
-        TEST_LABEL,
-        1,
-    )?;
+    let test = cells::draw_test_tasks(&base, &c.plugins, a.test_tasks, a.test_seed, TEST_LABEL, 1)?;
     let mut list = Vec::new();
     for &o in &optimizers {
         for m in METHODS {
@@ -101,10 +94,18 @@ pub(super) fn run(a: Q4Args) -> anyhow::Result<ExitCode> {
     let mut jobs: Vec<(Cell, Result<(), String>, Start)> = Vec::new();
     for &o in &optimizers {
         for &s in &c.seeds {
-            jobs.push((Cell::new(&base, MethodName::Untrained, o, s), Ok(()), Start::None));
+            jobs.push((
+                Cell::new(&base, MethodName::Untrained, o, s),
+                Ok(()),
+                Start::None,
+            ));
         }
         for r in results.iter().filter(|r| r.cell.cfg.optimizer == o) {
-            jobs.push((r.cell.clone(), r.outcome.as_ref().map(|_| ()).map_err(Clone::clone), Start::Meta));
+            jobs.push((
+                r.cell.clone(),
+                r.outcome.as_ref().map(|_| ()).map_err(Clone::clone),
+                Start::Meta,
+            ));
         }
     }
     let n = jobs.len();
@@ -229,13 +230,13 @@ fn finetune_cell(
             })
             .collect(),
     };
-    for i in done.curves.len()..test.tasks.len() {
+    for (i, start_i) in warm.iter().enumerate().skip(done.curves.len()) {
         let curve = pool
             .install(|| {
                 finetune_one(
                     factory.clone(),
                     &resolved.backend,
-                    &warm[i],
+                    start_i,
                     start == Start::None,
                     &test.tasks[i],
                     iterations,

@@ -273,13 +273,9 @@ impl<'a> Run<'a> {
                     self.problem.clone(),
                     seed::derive(search_seed, "problem", 0),
                 );
-                let start = starting_policy(
-                    self.make_optimizer,
-                    optimizer_seed,
-                    &spec.budget,
-                    fresh,
-                )
-                .map_err(search_err)?;
+                let start =
+                    starting_policy(self.make_optimizer, optimizer_seed, &spec.budget, fresh)
+                        .map_err(search_err)?;
                 (
                     Vec::new(),
                     vec![PolicySnapshot {
