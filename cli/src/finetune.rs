@@ -180,10 +180,7 @@ pub fn run(a: FinetuneArgs) -> anyhow::Result<ExitCode> {
     let tasks = meta
         .distribution
         .sample_tasks(a.test_tasks, a.seed, "test-task")?;
-    let pool = rayon::ThreadPoolBuilder::new()
-        .num_threads(a.threads)
-        .build()
-        .context("cannot start worker threads")?;
+    let pool = crate::limits::thread_pool("--threads", a.threads)?;
     let starts = pool.install(|| starts(a.start, &meta, &cfg, &factory, &tasks, a.seed))?;
     let start_name = match a.start {
         Start::Meta => match meta.method.as_str() {

@@ -98,10 +98,7 @@ pub(super) fn run(a: Q2Args) -> anyhow::Result<ExitCode> {
     let runner = c.runner();
     let results = runner.run(&list, None)?;
     let registry = crate::plugins::registry(&c.plugins)?;
-    let pool = rayon::ThreadPoolBuilder::new()
-        .num_threads(base.threads)
-        .build()
-        .context("cannot start worker threads")?;
+    let pool = crate::limits::thread_pool("--threads", base.threads)?;
     let n = results.len();
     let mut all = Vec::new();
     for (i, r) in results.iter().enumerate() {

@@ -84,10 +84,7 @@ pub(super) fn run(a: Q4Args) -> anyhow::Result<ExitCode> {
     let runner = c.runner();
     let results = runner.run(&list, None)?;
     let registry = crate::plugins::registry(&c.plugins)?;
-    let pool = rayon::ThreadPoolBuilder::new()
-        .num_threads(base.threads)
-        .build()
-        .context("cannot start worker threads")?;
+    let pool = crate::limits::thread_pool("--threads", base.threads)?;
     let runs = runner.out.join("runs");
 
     // (cell, start): None first for each optimizer and seed, then the trained cells.
