@@ -18,6 +18,7 @@ mod plugins;
 mod progress;
 mod reuse;
 mod run_folder;
+mod run_lock;
 mod train;
 
 /// Short examples of each job, shown by `maple --help`.

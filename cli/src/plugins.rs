@@ -1,8 +1,17 @@
-//! `--plugin PATH` handling shared by every subcommand that needs envs.
+//! `--plugin PATH` handling shared by every subcommand that needs envs, and
+//! `plugins.json`: the plugins a run folder was trained with.
+//!
+//! A run records the plugin of its env (canonical path, declared name, FNV-1a
+//! checksum of the file) when it starts. `maple reuse`, `maple train
+//! --resume` and experiment cells load the recorded plugin themselves, so a
+//! run on a third-party plugin needs no repeated `--plugin`, and refuse a
+//! plugin whose file changed since (another build may compute another
+//! result) unless `--allow-changed-plugin` is given.
 
-use anyhow::Context;
+use anyhow::{Context, bail};
 use maple_env_host::Registry;
-use std::path::PathBuf;
+use serde::{Deserialize, Serialize};
+use std::path::{Path, PathBuf};
 
 /// Extra plugin files, on top of those next to the `maple` binary and in
 /// `MAPLE_PLUGIN_PATH`.
@@ -13,9 +22,143 @@ pub struct PluginArgs {
     /// your rights: load only trusted ones.
     #[arg(long = "plugin", value_name = "PATH")]
     pub plugins: Vec<PathBuf>,
+    /// Use a run folder's plugin even if its file changed since the run
+    /// recorded it in plugins.json (results may then differ).
+    #[arg(long)]
+    pub allow_changed_plugin: bool,
 }
 
 /// The registry for a command: discovered plugins plus `--plugin` paths.
 pub fn registry(args: &PluginArgs) -> anyhow::Result<Registry> {
     Registry::discover(&args.plugins).context("loading env plugins")
+}
+
+/// The registry for a command on an existing run folder: [`registry`] plus
+/// the plugins `dir/plugins.json` records, each checked against its checksum.
+pub fn registry_for_run(dir: &Path, args: &PluginArgs) -> anyhow::Result<Registry> {
+    let mut reg = registry(args)?;
+    add_recorded(&mut reg, dir, args.allow_changed_plugin)?;
+    Ok(reg)
+}
+
+/// The file name of the record inside a run folder.
+pub(crate) const PLUGINS_FILE: &str = "plugins.json";
+
+/// `plugins.json`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub(crate) struct PluginRecord {
+    pub plugins: Vec<RecordedPlugin>,
+}
+
+/// One plugin a run used.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub(crate) struct RecordedPlugin {
+    /// The env of the run it provided.
+    pub env: String,
+    /// Its declared name.
+    pub name: String,
+    /// The file, canonical.
+    pub path: PathBuf,
+    /// FNV-1a 64 of the file's bytes, as hex.
+    pub checksum: String,
+}
+
+/// The checksum of a plugin file.
+fn file_checksum(path: &Path) -> anyhow::Result<String> {
+    let bytes = std::fs::read(path)
+        .with_context(|| format!("cannot read plugin file {}", path.display()))?;
+    Ok(maple_core::artifact::checksum(&bytes))
+}
+
+impl PluginRecord {
+    /// What a run of `env` uses from `reg` (the env must be there).
+    pub fn of(reg: &Registry, env: &str) -> anyhow::Result<Self> {
+        let entry = reg
+            .envs()
+            .into_iter()
+            .find(|e| e.spec.id == env)
+            .with_context(|| format!("no loaded plugin provides env {env}"))?;
+        let path = std::fs::canonicalize(&entry.plugin_path).unwrap_or(entry.plugin_path);
+        Ok(Self {
+            plugins: vec![RecordedPlugin {
+                env: env.to_string(),
+                name: entry.plugin_name,
+                checksum: file_checksum(&path)?,
+                path,
+            }],
+        })
+    }
+
+    /// Write `dir/plugins.json` (atomically).
+    pub fn write(&self, dir: &Path) -> anyhow::Result<()> {
+        crate::train::write(
+            &dir.join(PLUGINS_FILE),
+            &(serde_json::to_string_pretty(self)? + "\n"),
+        )
+    }
+
+    /// `dir/plugins.json`, or `None` in a folder written before plugins were recorded.
+    pub fn read(dir: &Path) -> anyhow::Result<Option<Self>> {
+        let path = dir.join(PLUGINS_FILE);
+        let text = match std::fs::read_to_string(&path) {
+            Ok(t) => t,
+            Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(None),
+            Err(e) => return Err(e).with_context(|| format!("cannot read {}", path.display())),
+        };
+        serde_json::from_str(&text)
+            .map(Some)
+            .with_context(|| format!("{} is not a maple plugin record", path.display()))
+    }
+}
+
+/// Make every plugin `dir/plugins.json` records available in `reg`: an env
+/// already provided by a loaded file must come from a file with the recorded
+/// checksum; an env not provided is loaded from the recorded path. A changed
+/// file is refused unless `allow_changed` (then a warning is printed).
+pub fn add_recorded(reg: &mut Registry, dir: &Path, allow_changed: bool) -> anyhow::Result<()> {
+    let Some(record) = PluginRecord::read(dir)? else {
+        return Ok(());
+    };
+    let record_path = dir.join(PLUGINS_FILE);
+    for p in &record.plugins {
+        let loaded = reg.envs().into_iter().find(|e| e.spec.id == p.env);
+        let file = match &loaded {
+            Some(e) => e.plugin_path.clone(),
+            None if p.path.is_file() => p.path.clone(),
+            None => bail!(
+                "the run in {} used env {} from plugin {} ({}), which is no longer there and no \
+                 loaded plugin provides it: give its new place with --plugin PATH",
+                dir.display(),
+                p.env,
+                p.name,
+                p.path.display()
+            ),
+        };
+        let now = file_checksum(&file)?;
+        if now != p.checksum {
+            let what = format!(
+                "plugin {} ({}) has checksum {now}, but the run in {} was trained with checksum {} \
+                 (recorded in {})",
+                p.name,
+                file.display(),
+                dir.display(),
+                p.checksum,
+                record_path.display()
+            );
+            if !allow_changed {
+                bail!(
+                    "{what}: the plugin changed since, and results may differ; restore that build, \
+                     or pass --allow-changed-plugin to use this one"
+                );
+            }
+            eprintln!("warning: {what}; used anyway (--allow-changed-plugin)");
+        }
+        if loaded.is_none() {
+            reg.add_path(&file)
+                .with_context(|| format!("loading the recorded plugin {}", file.display()))?;
+        }
+    }
+    Ok(())
 }

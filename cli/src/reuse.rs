@@ -39,9 +39,17 @@ pub struct ReuseArgs {
 pub fn run(a: ReuseArgs) -> anyhow::Result<ExitCode> {
     anyhow::ensure!(a.test_tasks >= 1, "--test-tasks must be at least 1");
     anyhow::ensure!(a.episodes >= 1, "--episodes must be at least 1");
-    let cfg = RunConfig::load_json(&a.run.join("config.json"))?;
+    let config = a.run.join("config.json");
+    anyhow::ensure!(
+        config.is_file(),
+        "{} is not a maple run folder (it has no config.json)",
+        a.run.display()
+    );
+    // reuse-s<seed>.* are written into the run folder: one writer at a time.
+    let _lock = crate::run_lock::RunLock::acquire(&a.run)?;
+    let cfg = RunConfig::load_json(&config)?;
     let meta = MetaPolicy::load(&a.run.join("meta_policy.json"))?;
-    let registry = crate::plugins::registry(&a.plugins)?;
+    let registry = crate::plugins::registry_for_run(&a.run, &a.plugins)?;
     let factory = cfg.factory(&registry)?;
     let tasks = meta
         .distribution

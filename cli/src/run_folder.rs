@@ -12,9 +12,16 @@
 //! | `reward_matrix` | heat map of the reward vectors, rows sorted by group |
 //! | `groups` | training tasks by group on their first two parameters |
 //! | `summary.json` | [`Summary`] |
+//!
+//! and what marks a folder as a maple run: [`inspect`] and [`start_fresh`]
+//! (a run writes `config.json` first, so a folder holding a `config.json`
+//! that reads as a maple run config is a maple run folder).
 
 use crate::config::RunConfig;
 use crate::csv_file::CsvFile;
+use crate::plugins::PluginRecord;
+use crate::run_lock::{LOCK_FILE, RunLock};
+use anyhow::{Context, bail};
 use crate::plots::{Figure, HeatMap, Panel, Series};
 use crate::train::{mean, write};
 use maple_core::maple::{StageTimes, TrainOutcome};
@@ -50,6 +57,108 @@ pub(crate) struct Summary<'a> {
     pub stage_times: &'a StageTimes,
     /// The artifact's file name inside the run folder.
     pub artifact: &'static str,
+}
+
+/// What `--out` points at.
+#[derive(Debug, Clone, PartialEq)]
+pub(crate) enum Found {
+    /// Nothing there yet.
+    Nothing,
+    /// An empty folder (its lock file aside).
+    Empty,
+    /// A maple run folder; `started` when it has a checkpoint or a summary
+    /// (work that `--resume` continues or keeps).
+    Run { started: bool },
+    /// A folder of other files: the first one found, and why it is no maple run.
+    Foreign { file: String, why: String },
+}
+
+/// What `dir` is: nothing, empty, a maple run (`config.json` reads as a maple
+/// run config), or something else.
+pub(crate) fn inspect(dir: &Path) -> anyhow::Result<Found> {
+    let entries = match std::fs::read_dir(dir) {
+        Ok(e) => e,
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(Found::Nothing),
+        Err(e) if dir.exists() && !dir.is_dir() => {
+            bail!("{} exists and is not a folder ({e})", dir.display())
+        }
+        Err(e) => return Err(e).with_context(|| format!("cannot read {}", dir.display())),
+    };
+    let mut first = None;
+    for entry in entries {
+        let name = entry
+            .with_context(|| format!("cannot read {}", dir.display()))?
+            .file_name();
+        if name != LOCK_FILE {
+            first = Some(name.to_string_lossy().into_owned());
+            break;
+        }
+    }
+    let Some(file) = first else {
+        return Ok(Found::Empty);
+    };
+    let config = dir.join("config.json");
+    if !config.is_file() {
+        return Ok(Found::Foreign {
+            file,
+            why: "it has no config.json".into(),
+        });
+    }
+    if let Err(e) = RunConfig::load_json(&config) {
+        return Ok(Found::Foreign {
+            file,
+            why: format!("its config.json is not a maple run config ({e:#})"),
+        });
+    }
+    let started = dir.join("checkpoint.json").exists() || dir.join("summary.json").exists();
+    Ok(Found::Run { started })
+}
+
+/// Refuse `dir` as the folder of a new run unless it is new, empty, or a maple
+/// run that never reached a checkpoint (then it starts again, as before).
+fn check_fresh(dir: &Path) -> anyhow::Result<()> {
+    match inspect(dir)? {
+        Found::Nothing | Found::Empty | Found::Run { started: false } => Ok(()),
+        Found::Run { started: true } => bail!(
+            "{} already holds a run: continue it with `maple train --resume {}` or choose another --out",
+            dir.display(),
+            dir.display()
+        ),
+        Found::Foreign { file, why } => bail!(
+            "{} is not empty and is not a maple run folder ({why}; it holds {file}, among others): \
+             maple would overwrite your files; choose a new or empty folder for --out",
+            dir.display()
+        ),
+    }
+}
+
+/// Start a new run in `dir`, once every setting has been checked: refuse a
+/// folder that is not new, empty or an unstarted maple run, create it, lock
+/// it, check again under the lock (another process may have started there),
+/// drop a stale log, and write `config.json` and `plugins.json`. The lock is
+/// held until the returned value is dropped.
+pub(crate) fn start_fresh(
+    dir: &Path,
+    cfg: &RunConfig,
+    plugins: &PluginRecord,
+) -> anyhow::Result<RunLock> {
+    check_fresh(dir)?;
+    std::fs::create_dir_all(dir)
+        .with_context(|| format!("cannot create run folder {}", dir.display()))?;
+    let lock = RunLock::acquire(dir)?;
+    check_fresh(dir)?;
+    match std::fs::remove_file(dir.join("log.jsonl")) {
+        Err(e) if e.kind() != std::io::ErrorKind::NotFound => {
+            return Err(e).with_context(|| format!("cannot remove the stale log in {}", dir.display()));
+        }
+        _ => {}
+    }
+    write(
+        &dir.join("config.json"),
+        &serde_json::to_string_pretty(cfg)?,
+    )?;
+    plugins.write(dir)?;
+    Ok(lock)
 }
 
 /// Write every result file of `out` into `dir`; returns the summary.

@@ -2,14 +2,14 @@
 
 use crate::config::{MethodName, PolicyName, RunConfig};
 use crate::optimizers::OptimizerName;
-use crate::plugins::PluginArgs;
+use crate::plugins::{PluginArgs, PluginRecord};
 use crate::progress::Progress;
 use crate::run_folder::write_run_folder;
+use crate::run_lock::RunLock;
 use anyhow::{Context, bail};
 use maple_core::maple::{TrainOutcome, Trainer};
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
-use std::time::Instant;
 
 /// The defaults every train flag shows in `--help`: those of [`RunConfig`].
 fn defaults() -> RunConfig {
@@ -70,7 +70,9 @@ pub struct TrainArgs {
     #[arg(long)]
     config: Option<PathBuf>,
     /// Continue the run in this folder after an interruption (settings come
-    /// from its config.json; only --threads may be given with it).
+    /// from its config.json, the plugin from its plugins.json; only --threads
+    /// may be given with it, and sets this session's workers only). A
+    /// finished run is reported and left as it is.
     #[arg(long, conflicts_with_all = ["env", "method", "optimizer", "policy", "train_tasks", "depth", "iterations", "env_steps", "seed", "out", "config", "preset"])]
     resume: Option<PathBuf>,
     /// Print the summary as JSON.
@@ -125,83 +127,181 @@ impl TrainArgs {
 }
 
 pub fn run(args: TrainArgs) -> anyhow::Result<ExitCode> {
-    let (cfg, dir, resuming) = match &args.resume {
-        Some(dir) => {
-            let mut cfg = RunConfig::load_json(&dir.join("config.json"))?;
-            if args.given("threads") {
-                cfg.threads = args.threads;
-            }
-            (cfg, dir.clone(), true)
-        }
-        None => {
-            let base = args.preset.map_or_else(RunConfig::default, |p| p.config());
-            let mut cfg = match &args.config {
-                Some(p) if args.preset.is_some() => RunConfig::load_toml_over(p, &base)?,
-                Some(p) => RunConfig::load_toml(p)?,
-                None => base,
-            };
-            args.apply(&mut cfg);
-            let dir = args.out.clone().unwrap_or_else(|| {
-                PathBuf::from(format!(
-                    "runs/{}-{}-{}-s{}",
-                    cfg.env, cfg.method, cfg.optimizer, cfg.seed
-                ))
-            });
-            (cfg, dir, false)
-        }
-    };
-    let resolved = cfg.resolve()?;
-    if !resuming {
-        if dir.join("checkpoint.json").exists() || dir.join("summary.json").exists() {
-            bail!(
-                "{} already holds a run: continue it with `maple train --resume {}` or choose another --out",
-                dir.display(),
-                dir.display()
-            );
-        }
-        std::fs::create_dir_all(&dir)
-            .with_context(|| format!("cannot create run folder {}", dir.display()))?;
-        let _ = std::fs::remove_file(dir.join("log.jsonl"));
-        write(
-            &dir.join("config.json"),
-            &serde_json::to_string_pretty(&cfg)?,
-        )?;
+    match &args.resume {
+        Some(dir) => resume(&args, dir),
+        None => fresh(&args),
     }
+}
 
+/// A new run: every setting, the plugin, the env and its options are checked
+/// before the folder is created, so a run that cannot start leaves nothing.
+fn fresh(args: &TrainArgs) -> anyhow::Result<ExitCode> {
+    let base = args.preset.map_or_else(RunConfig::default, |p| p.config());
+    let mut cfg = match &args.config {
+        Some(p) if args.preset.is_some() => RunConfig::load_toml_over(p, &base)?,
+        Some(p) => RunConfig::load_toml(p)?,
+        None => base,
+    };
+    args.apply(&mut cfg);
+    let dir = args.out.clone().unwrap_or_else(|| {
+        PathBuf::from(format!(
+            "runs/{}-{}-{}-s{}",
+            cfg.env, cfg.method, cfg.optimizer, cfg.seed
+        ))
+    });
+    let resolved = cfg.resolve()?;
     let registry = crate::plugins::registry(&args.plugins)?;
-    let factory = cfg.factory(&registry)?;
-    let distribution = cfg.distribution(factory.spec())?;
-    let pool = rayon::ThreadPoolBuilder::new()
-        .num_threads(cfg.threads)
+    let start = Start::check(&cfg, &resolved, &registry, &dir)?;
+    let pool = pool(cfg.threads)?;
+    let record = PluginRecord::of(&registry, &cfg.env)?;
+    let _lock = crate::run_folder::start_fresh(&dir, &cfg, &record)?;
+    finish(args, &cfg, &resolved, start, &dir, false, &pool)
+}
+
+/// `--resume DIR`: the settings are the folder's `config.json`, the plugin
+/// the one `plugins.json` records; `--threads` sets this session's workers
+/// only (the run's files keep the setting it started with, and results do
+/// not depend on it). A finished run is reported, not trained again.
+fn resume(args: &TrainArgs, dir: &Path) -> anyhow::Result<ExitCode> {
+    let config = dir.join("config.json");
+    if !config.is_file() {
+        bail!(
+            "{} is not a maple run folder (it has no config.json): nothing to resume",
+            dir.display()
+        );
+    }
+    let _lock = RunLock::acquire(dir)?;
+    let cfg = RunConfig::load_json(&config)?;
+    let summary = dir.join("summary.json");
+    if summary.is_file() {
+        let text = std::fs::read_to_string(&summary)
+            .with_context(|| format!("cannot read {}", summary.display()))?;
+        let value: serde_json::Value = serde_json::from_str(&text)
+            .with_context(|| format!("{} does not parse", summary.display()))?;
+        eprintln!(
+            "note: the run in {} has finished; its files are left as they are",
+            dir.display()
+        );
+        if args.json {
+            println!("{text}");
+        } else {
+            report(&value);
+            println!("run folder: {}", dir.display());
+        }
+        return Ok(ExitCode::SUCCESS);
+    }
+    let resolved = cfg.resolve()?;
+    let registry = crate::plugins::registry_for_run(dir, &args.plugins)?;
+    let start = Start::check(&cfg, &resolved, &registry, dir)?;
+    let threads = if args.given("threads") {
+        args.threads
+    } else {
+        cfg.threads
+    };
+    let pool = pool(threads)?;
+    finish(args, &cfg, &resolved, start, dir, true, &pool)
+}
+
+fn pool(threads: usize) -> anyhow::Result<rayon::ThreadPool> {
+    rayon::ThreadPoolBuilder::new()
+        .num_threads(threads)
         .build()
-        .context("cannot start worker threads")?;
+        .context("cannot start worker threads")
+}
+
+/// Train, write the result files, print the summary.
+fn finish(
+    args: &TrainArgs,
+    cfg: &RunConfig,
+    resolved: &crate::config::Resolved,
+    start: Start,
+    dir: &Path,
+    resuming: bool,
+    pool: &rayon::ThreadPool,
+) -> anyhow::Result<ExitCode> {
     let (outcome, wall) = train_in(
-        &cfg,
-        &resolved,
-        factory,
-        distribution,
-        &dir,
+        cfg,
+        resolved,
+        start.factory,
+        start.distribution,
+        dir,
         resuming,
-        &pool,
+        pool,
     )?;
-    let summary = write_run_folder(&dir, &cfg, &outcome, wall)?;
+    let summary = write_run_folder(dir, cfg, &outcome, wall)?;
     if args.json {
         println!("{}", serde_json::to_string_pretty(&summary)?);
     } else {
-        println!(
-            "{} on {} with {}: K = {}, mean training return {:.2} over {} tasks, {} env steps, {:.1} s",
-            cfg.method,
-            cfg.env,
-            cfg.optimizer,
-            outcome.meta.k,
-            mean(&outcome.train_returns),
-            outcome.train_returns.len(),
-            outcome.counts.env_steps,
-            wall
-        );
+        report(&serde_json::to_value(&summary)?);
         println!("run folder: {}", dir.display());
     }
     Ok(ExitCode::SUCCESS)
+}
+
+/// The one-line report of a summary (as `summary.json` holds it).
+fn report(s: &serde_json::Value) {
+    let text = |k: &str| s[k].as_str().unwrap_or("?").to_string();
+    let num = |k: &str| s[k].as_f64().unwrap_or(f64::NAN);
+    println!(
+        "{} on {} with {}: K = {}, mean training return {:.2} over {} tasks, {} env steps, {:.1} s",
+        text("method"),
+        text("env"),
+        text("optimizer"),
+        s["k"],
+        num("mean_train_return"),
+        s["train_returns"].as_array().map_or(0, Vec::len),
+        s["env_steps"],
+        num("wall_time")
+    );
+}
+
+/// What a run needs from its plugin, checked before anything is written.
+pub(crate) struct Start {
+    pub factory: std::sync::Arc<dyn maple_core::env::EnvFactory>,
+    pub distribution: maple_core::task::TaskDistribution,
+}
+
+impl Start {
+    /// The env (from `registry`), its task distribution, the trainer's own
+    /// checks of the settings, and one env instance made with the run's
+    /// options at the default task, so that a plugin refusing its options
+    /// fails here and not after the folder was written. Writes nothing.
+    pub fn check(
+        cfg: &RunConfig,
+        resolved: &crate::config::Resolved,
+        registry: &maple_env_host::Registry,
+        dir: &Path,
+    ) -> anyhow::Result<Self> {
+        let factory = cfg.factory(registry)?;
+        let distribution = cfg.distribution(factory.spec())?;
+        let make = |seed: u64, budget: &maple_core::search::Budget| {
+            resolved.backend.for_budget(budget).make(seed)
+        };
+        Trainer::new(
+            resolved.maple.clone(),
+            factory.clone(),
+            distribution.clone(),
+            &make,
+            dir,
+            serde_json::Value::Null,
+        )?;
+        let default_task: Vec<f64> = factory
+            .spec()
+            .task_params
+            .iter()
+            .map(|p| p.default_value)
+            .collect();
+        factory.make(&default_task).with_context(|| {
+            format!(
+                "env {} cannot be created with the run's settings",
+                factory.spec().id
+            )
+        })?;
+        Ok(Self {
+            factory,
+            distribution,
+        })
+    }
 }
 
 /// Train `cfg` into `dir` on `pool` (resuming from its checkpoint if asked);
@@ -226,17 +326,26 @@ pub(crate) fn train_in(
         dir,
         serde_json::to_value(cfg)?,
     )?;
+    trainer.bind_config(config_digest(dir)?);
     if resuming && !trainer.resume()? {
         eprintln!(
             "note: {} has no checkpoint; starting from the beginning",
             dir.display()
         );
     }
-    let start = Instant::now();
     let mut progress = Progress::new();
     let outcome = pool.install(|| trainer.train(&mut progress))?;
     progress.finish();
-    Ok((outcome, start.elapsed().as_secs_f64()))
+    Ok((outcome, trainer.wall_time()))
+}
+
+/// The checksum of `dir/config.json`'s bytes, which binds the run's
+/// checkpoints to the config they were written under.
+fn config_digest(dir: &Path) -> anyhow::Result<String> {
+    let path = dir.join("config.json");
+    let bytes =
+        std::fs::read(&path).with_context(|| format!("cannot read {}", path.display()))?;
+    Ok(maple_core::artifact::checksum(&bytes))
 }
 
 pub(crate) fn mean(v: &[f64]) -> f64 {

@@ -93,7 +93,7 @@ pub(crate) struct CellData {
     pub train_return: f64,
     /// Env steps of the whole run (trails, reward matrix, policies, final evaluation).
     pub env_steps: u64,
-    /// Seconds of training (of the last session only, if the run was resumed).
+    /// Seconds of training (summed over the sessions of a resumed run).
     pub wall_s: f64,
     pub test: Option<TestScore>,
 }
@@ -123,7 +123,12 @@ impl Runner {
     /// folders), then train or read back each in order and score it on `test`.
     /// A combination the library refuses becomes a result with its reason.
     pub fn run(&self, cells: &[Cell], test: Option<&TestTasks>) -> anyhow::Result<Vec<CellResult>> {
-        let registry = crate::plugins::registry(&self.plugins)?;
+        let mut registry = crate::plugins::registry(&self.plugins)?;
+        // Cells started earlier: their recorded plugins, checked against their checksums.
+        for c in cells {
+            let dir = self.runs_dir().join(&c.name);
+            crate::plugins::add_recorded(&mut registry, &dir, self.plugins.allow_changed_plugin)?;
+        }
         // Settings errors that are not about one combination end the command.
         let mut checked_optimizers = Vec::new();
         for c in cells {
@@ -225,6 +230,8 @@ impl Runner {
         let dir = self.runs_dir().join(&c.name);
         let summary_path = dir.join("summary.json");
         let factory = c.cfg.factory(registry)?;
+        std::fs::create_dir_all(&dir).with_context(|| format!("cannot create {}", dir.display()))?;
+        let _lock = crate::run_lock::RunLock::acquire(&dir)?;
         if summary_path.exists() {
             eprintln!("{tag}: finished earlier, read back");
         } else {
@@ -240,6 +247,7 @@ impl Runner {
                     &dir.join("config.json"),
                     &serde_json::to_string_pretty(&c.cfg)?,
                 )?;
+                crate::plugins::PluginRecord::of(registry, &c.cfg.env)?.write(&dir)?;
             }
             let resolved = c.cfg.resolve()?;
             let distribution = c.cfg.distribution(factory.spec())?;

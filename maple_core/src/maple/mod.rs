@@ -18,6 +18,7 @@
 //! and resume.
 
 pub mod baselines;
+pub mod checkpoint;
 pub mod classifier;
 pub mod curve;
 pub mod group_training;
@@ -181,6 +182,9 @@ pub enum MapleError {
     Grouping(String),
     #[error("checkpoint {path}: {detail}")]
     Checkpoint { path: String, detail: String },
+    /// A run-folder file other than the checkpoint that a resume cannot use.
+    #[error("{path}: {detail}")]
+    RunFile { path: String, detail: String },
     #[error("run folder {path}: {source}")]
     Io {
         path: String,
@@ -301,6 +305,16 @@ impl<'a> Trainer<'a> {
     /// Continue from the run folder's checkpoint, if there is one (see [`Run::resume`]).
     pub fn resume(&mut self) -> Result<bool, MapleError> {
         self.run.resume()
+    }
+
+    /// Bind the run to its `config.json` (see [`Run::bind_config`]); call before [`Trainer::resume`].
+    pub fn bind_config(&mut self, digest: String) {
+        self.run.bind_config(digest);
+    }
+
+    /// Seconds of wall time of the whole run, earlier sessions included (see [`Run::wall_time`]).
+    pub fn wall_time(&self) -> f64 {
+        self.run.wall_time()
     }
 
     /// Train the configured method to the end, in the order of the paper.

@@ -10,9 +10,9 @@
 //! killed run to the same result as an uninterrupted one.
 
 use super::{MapleError, Reporter};
-use crate::artifact::{TrainedPolicy, write_atomic};
+use crate::artifact::TrainedPolicy;
 use crate::policy::Policy;
-use crate::problem::{PolicyProblem, PolicyProblemConfig, ProblemState};
+use crate::problem::{PolicyProblem, PolicyProblemConfig};
 use crate::rollout::TaskSet;
 use crate::search::{
     Budget, Checkpointer, Counts, Executor, IterRecord, Observer, Optimizer, Problem, SearchError,
@@ -24,8 +24,9 @@ use std::collections::BTreeMap;
 use std::io::Write;
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
-use std::time::Duration;
+use std::time::{Duration, Instant};
 
+use super::checkpoint::{self, Checkpoint, InProgress};
 use super::reward_matrix::RewardMatrix;
 
 /// Makes the optimizer of a search from its seed and its budget (the CLI maps
@@ -43,32 +44,6 @@ pub struct CompletedSearch {
     pub wall_time: f64,
 }
 
-/// The search a checkpoint interrupted. Where it stood (iteration, wall
-/// time, evaluations) is the last record of its history; older checkpoints'
-/// `iterations`/`elapsed` fields are ignored when read.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-struct InProgress {
-    label: String,
-    optimizer: serde_json::Value,
-    problem: ProblemState,
-    history: Vec<IterRecord>,
-}
-
-/// Everything needed to resume: finished searches, the reward matrix, the current search.
-#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
-struct Checkpoint {
-    version: u32,
-    // The field names are those of checkpoint files already on disk.
-    #[serde(rename = "completed")]
-    searches: BTreeMap<String, CompletedSearch>,
-    reward_matrix: Option<RewardMatrix>,
-    current: Option<InProgress>,
-    /// Length of `log.jsonl` at the time of the checkpoint (later lines are replayed).
-    log_bytes: u64,
-}
-
-const CHECKPOINT_VERSION: u32 = 1;
-
 /// One search to run: what it optimises, on which tasks, for how long.
 pub struct SearchSpec<'s> {
     pub label: &'s str,
@@ -85,6 +60,20 @@ pub struct Run<'a> {
     checkpoint_every: Duration,
     make_optimizer: &'a MakeOptimizer<'a>,
     checkpoint: Checkpoint,
+    clock: Clock,
+}
+
+/// The run's wall time: seconds spent by earlier sessions plus this one's.
+#[derive(Debug, Clone, Copy)]
+struct Clock {
+    earlier: f64,
+    since: Instant,
+}
+
+impl Clock {
+    fn seconds(&self) -> f64 {
+        self.earlier + self.since.elapsed().as_secs_f64()
+    }
 }
 
 impl<'a> Run<'a> {
@@ -102,11 +91,25 @@ impl<'a> Run<'a> {
             problem,
             checkpoint_every: Duration::from_secs_f64(checkpoint_secs.max(0.0)),
             make_optimizer,
-            checkpoint: Checkpoint {
-                version: CHECKPOINT_VERSION,
-                ..Checkpoint::default()
+            checkpoint: Checkpoint::default(),
+            clock: Clock {
+                earlier: 0.0,
+                since: Instant::now(),
             },
         }
+    }
+
+    /// Bind the run to its config: `digest` is the checksum of the run
+    /// folder's `config.json` bytes. Every checkpoint records it, and
+    /// [`Run::resume`] refuses a checkpoint bound to another config.
+    pub fn bind_config(&mut self, digest: String) {
+        self.checkpoint.config_digest = digest;
+    }
+
+    /// Seconds of wall time of the whole run: those recorded by the
+    /// checkpoint it resumed from plus those of this session.
+    pub fn wall_time(&self) -> f64 {
+        self.clock.seconds()
     }
 
     /// Every finished search so far, by label.
@@ -125,33 +128,88 @@ impl<'a> Run<'a> {
     /// Continue from the run folder's checkpoint (if there is one): finished
     /// searches are kept, the interrupted one continues from its last iteration
     /// boundary, and log lines written after that boundary are dropped (they
-    /// will be written again, identically).
+    /// will be written again, identically). Without a checkpoint the run starts
+    /// from the beginning and the log is emptied, so no stale line stays.
+    ///
+    /// Refused, before anything is changed: a checkpoint that is damaged or
+    /// edited (checksum), one bound to another `config.json` than
+    /// [`Run::bind_config`] gave, and a log shorter than the checkpoint
+    /// recorded or cut inside a line (the log would lose or garble lines).
     pub fn resume(&mut self) -> Result<bool, MapleError> {
         let path = self.checkpoint_path();
         let err = |detail: String| MapleError::Checkpoint {
             path: path.display().to_string(),
             detail,
         };
+        let log = self.log_path();
+        let io = |source| MapleError::Io {
+            path: log.display().to_string(),
+            source,
+        };
         let bytes = match std::fs::read(&path) {
             Ok(b) => b,
-            Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(false),
+            Err(e) if e.kind() == std::io::ErrorKind::NotFound => {
+                match std::fs::OpenOptions::new().write(true).open(&log) {
+                    Ok(f) => f.set_len(0).map_err(io)?,
+                    Err(e) if e.kind() == std::io::ErrorKind::NotFound => {}
+                    Err(e) => return Err(io(e)),
+                }
+                return Ok(false);
+            }
             Err(e) => return Err(err(e.to_string())),
         };
-        let ckpt: Checkpoint = serde_json::from_slice(&bytes)
-            .map_err(|e| err(format!("does not parse ({e}); the file is damaged")))?;
-        if ckpt.version != CHECKPOINT_VERSION {
+        let ckpt = checkpoint::parse(&bytes).map_err(err)?;
+        if ckpt.config_digest != self.checkpoint.config_digest {
             return Err(err(format!(
-                "version {}, this maple writes {CHECKPOINT_VERSION}",
-                ckpt.version
+                "config.json changed since this checkpoint was written (the checkpoint belongs to \
+                 a config.json with checksum {}, the file now has {}): restore config.json, or \
+                 start a new run in another folder",
+                display_digest(&ckpt.config_digest),
+                display_digest(&self.checkpoint.config_digest)
             )));
         }
-        let log = self.log_path();
-        if let Ok(f) = std::fs::OpenOptions::new().write(true).open(&log) {
-            f.set_len(ckpt.log_bytes).map_err(|source| MapleError::Io {
-                path: log.display().to_string(),
-                source,
-            })?;
+        let log_err = |detail: String| MapleError::RunFile {
+            path: log.display().to_string(),
+            detail,
+        };
+        let log_len = match std::fs::metadata(&log) {
+            Ok(m) => m.len(),
+            Err(e) if e.kind() == std::io::ErrorKind::NotFound => 0,
+            Err(e) => return Err(io(e)),
+        };
+        if log_len < ckpt.log_bytes {
+            return Err(log_err(format!(
+                "has {log_len} bytes, fewer than the {} the checkpoint recorded: the log was cut or \
+                 replaced after the checkpoint; restore it, or start the run again in a new folder",
+                ckpt.log_bytes
+            )));
         }
+        if ckpt.log_bytes > 0 {
+            use std::io::{Read, Seek, SeekFrom};
+            let mut last = [0u8; 1];
+            std::fs::File::open(&log)
+                .and_then(|mut f| {
+                    f.seek(SeekFrom::Start(ckpt.log_bytes - 1))?;
+                    f.read_exact(&mut last)
+                })
+                .map_err(io)?;
+            if last[0] != b'\n' {
+                return Err(log_err(format!(
+                    "byte {} (where the checkpoint says the log ends) is not the end of a line: \
+                     the log was edited after the checkpoint",
+                    ckpt.log_bytes
+                )));
+            }
+            std::fs::OpenOptions::new()
+                .write(true)
+                .open(&log)
+                .and_then(|f| f.set_len(ckpt.log_bytes))
+                .map_err(io)?;
+        }
+        self.clock = Clock {
+            earlier: ckpt.elapsed,
+            since: Instant::now(),
+        };
         self.checkpoint = ckpt;
         Ok(true)
     }
@@ -174,6 +232,7 @@ impl<'a> Run<'a> {
         self.checkpoint.log_bytes = std::fs::metadata(self.log_path())
             .map(|m| m.len())
             .unwrap_or(0);
+        self.checkpoint.elapsed = self.clock.seconds();
         save_checkpoint_file(&self.checkpoint_path(), &self.checkpoint)
     }
 
@@ -230,6 +289,7 @@ impl<'a> Run<'a> {
             path: self.checkpoint_path(),
             log: self.log_path(),
             checkpoint: &mut self.checkpoint,
+            clock: self.clock,
         };
         let result = Executor::new(spec.budget)
             .observe(&mut log)
@@ -261,14 +321,15 @@ impl<'a> Run<'a> {
 }
 
 fn save_checkpoint_file(path: &Path, ckpt: &Checkpoint) -> Result<(), MapleError> {
-    let bytes = serde_json::to_vec(ckpt).map_err(|e| MapleError::Checkpoint {
+    checkpoint::save(path, ckpt).map_err(|detail| MapleError::Checkpoint {
         path: path.display().to_string(),
-        detail: e.to_string(),
-    })?;
-    write_atomic(path, &bytes).map_err(|source| MapleError::Io {
-        path: path.display().to_string(),
-        source,
+        detail,
     })
+}
+
+/// A config digest for a message (an unbound checkpoint has none).
+fn display_digest(d: &str) -> &str {
+    if d.is_empty() { "none" } else { d }
 }
 
 /// Appends one line per iteration to `log.jsonl` and reports progress.
@@ -317,6 +378,7 @@ struct CheckpointSaver<'l, 'c> {
     path: PathBuf,
     log: PathBuf,
     checkpoint: &'c mut Checkpoint,
+    clock: Clock,
 }
 
 impl Checkpointer for CheckpointSaver<'_, '_> {
@@ -340,6 +402,7 @@ impl Checkpointer for CheckpointSaver<'_, '_> {
         self.checkpoint.log_bytes = std::fs::metadata(&self.log)
             .map(|m| m.len())
             .map_err(|e| fail(format!("cannot read {}: {e}", self.log.display())))?;
+        self.checkpoint.elapsed = self.clock.seconds();
         save_checkpoint_file(&self.path, self.checkpoint).map_err(|e| fail(e.to_string()))
     }
 }

@@ -1,0 +1,166 @@
+//! `checkpoint.json`: what a killed run needs to continue, in a file that
+//! proves it is intact and says which config it belongs to.
+//!
+//! Layout (as the meta-policy artifact): a first line of JSON, the header
+//! (`format`, `version`, `payload_bytes`, `checksum`: FNV-1a 64 of the
+//! payload), then the payload, the [`Checkpoint`] as JSON. The payload holds
+//! `config_digest`, the checksum of the run folder's `config.json` bytes when
+//! the run started, so a resume refuses a checkpoint whose bytes changed (a
+//! changed digit would silently change the result) and a config edited
+//! between kill and resume (a mixed result), each with its own message.
+//! FNV catches damage and edits, not a deliberate forgery.
+
+use super::reward_matrix::RewardMatrix;
+use super::run::CompletedSearch;
+use crate::artifact::{checksum, write_atomic};
+use crate::problem::ProblemState;
+use crate::search::IterRecord;
+use serde::{Deserialize, Serialize};
+use std::collections::BTreeMap;
+use std::path::Path;
+
+/// The format tag in the header.
+pub const FORMAT: &str = "maple-checkpoint";
+/// The version this build writes and reads. Version 1 was bare JSON with no
+/// checksum and no config binding; it is refused with its own message.
+pub const VERSION: u32 = 2;
+
+/// The search a checkpoint interrupted. Where it stood (iteration, wall
+/// time, evaluations) is the last record of its history.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub(crate) struct InProgress {
+    pub label: String,
+    pub optimizer: serde_json::Value,
+    pub problem: ProblemState,
+    pub history: Vec<IterRecord>,
+}
+
+/// Everything needed to resume: finished searches, the reward matrix, the
+/// current search, and what the run folder looked like at that moment.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub(crate) struct Checkpoint {
+    #[serde(rename = "completed")]
+    pub searches: BTreeMap<String, CompletedSearch>,
+    pub reward_matrix: Option<RewardMatrix>,
+    pub current: Option<InProgress>,
+    /// Length of `log.jsonl` at the time of the checkpoint (later lines are replayed).
+    pub log_bytes: u64,
+    /// [`checksum`] of `config.json` as the run started (empty: not bound).
+    pub config_digest: String,
+    /// Seconds of wall time the run had spent when this was written (summed
+    /// over the sessions of a resumed run).
+    pub elapsed: f64,
+}
+
+#[derive(Serialize, Deserialize)]
+struct Header {
+    format: String,
+    version: u32,
+    payload_bytes: u64,
+    checksum: String,
+}
+
+/// Write `ckpt` to `path` atomically; an error says what failed.
+pub(crate) fn save(path: &Path, ckpt: &Checkpoint) -> Result<(), String> {
+    write_atomic(path, &encode(ckpt)?).map_err(|e| e.to_string())
+}
+
+/// The bytes of the file: header line, then payload.
+pub(crate) fn encode(ckpt: &Checkpoint) -> Result<Vec<u8>, String> {
+    let payload = serde_json::to_vec(ckpt).map_err(|e| e.to_string())?;
+    let header = Header {
+        format: FORMAT.into(),
+        version: VERSION,
+        payload_bytes: payload.len() as u64,
+        checksum: checksum(&payload),
+    };
+    let mut bytes = serde_json::to_vec(&header).map_err(|e| e.to_string())?;
+    bytes.push(b'\n');
+    bytes.extend_from_slice(&payload);
+    Ok(bytes)
+}
+
+/// Read a checkpoint's bytes, checking format, version, length and checksum;
+/// an error is a sentence about the file (the caller names it).
+pub(crate) fn parse(bytes: &[u8]) -> Result<Checkpoint, String> {
+    let nl = bytes.iter().position(|b| *b == b'\n');
+    let head = &bytes[..nl.unwrap_or(bytes.len())];
+    let header: Header = match serde_json::from_slice(head) {
+        Ok(h) => h,
+        Err(e) => {
+            #[derive(Deserialize)]
+            struct Legacy {
+                version: u32,
+            }
+            if let Ok(Legacy { version: 1 }) = serde_json::from_slice(bytes) {
+                return Err("written by an older maple (version 1: no checksum, not bound to \
+                     config.json); this maple cannot trust it: start the run again in a new folder"
+                    .into());
+            }
+            return Err(format!(
+                "not a maple checkpoint (bad header: {e}); the file is damaged"
+            ));
+        }
+    };
+    if header.format != FORMAT {
+        return Err(format!(
+            "not a maple checkpoint (format `{}`)",
+            header.format
+        ));
+    }
+    if header.version != VERSION {
+        return Err(format!(
+            "version {}, this maple reads {VERSION}",
+            header.version
+        ));
+    }
+    let payload = nl.map_or(&[][..], |n| &bytes[n + 1..]);
+    if payload.len() as u64 != header.payload_bytes {
+        return Err(format!(
+            "the payload has {} bytes, its header says {}: the file is truncated or damaged",
+            payload.len(),
+            header.payload_bytes
+        ));
+    }
+    if checksum(payload) != header.checksum {
+        return Err("checksum mismatch: the file changed after maple wrote it \
+                    (damaged or edited); restore it or start the run again"
+            .into());
+    }
+    serde_json::from_slice(payload).map_err(|e| format!("the payload does not parse ({e})"))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn sample() -> Checkpoint {
+        Checkpoint {
+            log_bytes: 1234,
+            config_digest: "00112233aabbccdd".into(),
+            elapsed: 1.5,
+            ..Checkpoint::default()
+        }
+    }
+
+    #[test]
+    fn a_checkpoint_round_trips() {
+        assert_eq!(parse(&encode(&sample()).unwrap()).unwrap(), sample());
+    }
+
+    #[test]
+    fn issue_10_a_changed_digit_or_a_cut_is_refused() {
+        let bytes = encode(&sample()).unwrap();
+        let text = String::from_utf8(bytes.clone()).unwrap();
+        let changed = text.replacen("1234", "1235", 1);
+        assert_ne!(changed, text);
+        let e = parse(changed.as_bytes()).unwrap_err();
+        assert!(e.contains("checksum mismatch"), "{e}");
+        let e = parse(&bytes[..bytes.len() - 3]).unwrap_err();
+        assert!(e.contains("truncated"), "{e}");
+        let e = parse(b"{\"version\":1,\"completed\":{}}").unwrap_err();
+        assert!(e.contains("older maple"), "{e}");
+        let e = parse(b"\0\0\0").unwrap_err();
+        assert!(e.contains("not a maple checkpoint"), "{e}");
+    }
+}

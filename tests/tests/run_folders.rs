@@ -1,0 +1,586 @@
+//! Run folders that cannot be mixed up (issue 10, "Run folders"): the lock,
+//! foreign folders, failed starts, the checkpoint's checksum and config
+//! binding, the log and records after a resume, the recorded plugins, and the
+//! soak (kill at a random moment with a random signal, resume, compare every
+//! file byte for byte with the uninterrupted run, wall-time fields aside).
+//!
+//! The soak's length is `MAPLE_SOAK_RUNS` (default 3, the CI version);
+//! `scripts/soak.sh` runs the long version.
+
+use maple_tests::{compile_c_plugin, maple, run, temp_dir};
+use serde_json::Value;
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+use std::process::{Child, Stdio};
+use std::time::{Duration, Instant};
+
+/// `maple train` of a short toy run into `dir` (checkpoint every iteration).
+fn train_args(dir: &Path, cfg: &Path, extra: &[&str]) -> Vec<String> {
+    let mut v: Vec<String> = [
+        "train",
+        "--env",
+        "PointGoal-v0",
+        "--method",
+        "maple-p",
+        "--optimizer",
+        "cmaes",
+        "--train-tasks",
+        "4",
+        "--depth",
+        "2",
+        "--iterations",
+        "15",
+        "--seed",
+        "7",
+        "--threads",
+        "1",
+        "--json",
+    ]
+    .iter()
+    .map(|s| s.to_string())
+    .collect();
+    v.extend(["--out".into(), s(dir).into(), "--config".into(), s(cfg).into()]);
+    v.extend(extra.iter().map(|s| s.to_string()));
+    v
+}
+
+fn s(p: &Path) -> &str {
+    p.to_str().unwrap()
+}
+
+/// A config file that checkpoints after every iteration.
+fn every_iteration(tmp: &Path) -> PathBuf {
+    let cfg = tmp.join("every-iteration.toml");
+    std::fs::write(&cfg, "checkpoint_secs = 0.0\n").unwrap();
+    cfg
+}
+
+fn maple_of(args: &[String]) -> std::process::Command {
+    maple(&args.iter().map(String::as_str).collect::<Vec<_>>())
+}
+
+/// Run to the end; panics with stderr on failure.
+fn ok(args: &[String]) -> String {
+    let (out, stdout, stderr) = run(maple_of(args));
+    assert!(out.status.success(), "{args:?} failed: {stderr}");
+    stdout
+}
+
+/// Run, expecting a refusal with exit code 1 and no panic; returns stderr.
+fn refused(args: &[&str]) -> String {
+    let (out, _, stderr) = run(maple(args));
+    assert_eq!(out.status.code(), Some(1), "{args:?}: {stderr}");
+    assert!(!stderr.contains("panicked"), "{stderr}");
+    stderr
+}
+
+fn resume(dir: &Path, extra: &[&str]) -> (std::process::Output, String, String) {
+    let mut args = vec!["train", "--resume", s(dir), "--json"];
+    args.extend_from_slice(extra);
+    run(maple(&args))
+}
+
+/// The keys whose values are wall time (or derived from the text of wall
+/// times: the log's byte length), left out of byte-for-byte comparisons.
+const TIMING: &[&str] = &["wall_time", "elapsed", "log_bytes", "stage_times"];
+
+fn strip_timing(v: &mut Value) {
+    match v {
+        Value::Object(m) => {
+            for k in TIMING {
+                m.remove(*k);
+            }
+            m.values_mut().for_each(strip_timing);
+        }
+        Value::Array(a) => a.iter_mut().for_each(strip_timing),
+        _ => {}
+    }
+}
+
+/// Every file of a run folder, as bytes, except the wall-time fields: those
+/// are removed from JSON files, JSON lines and the checkpoint's payload, and
+/// the `wall_time` column from `runs.csv`.
+fn folder_bytes(dir: &Path) -> BTreeMap<String, Vec<u8>> {
+    let mut files = BTreeMap::new();
+    for entry in std::fs::read_dir(dir).unwrap() {
+        let entry = entry.unwrap();
+        let name = entry.file_name().to_string_lossy().into_owned();
+        let bytes = std::fs::read(entry.path()).unwrap();
+        let json = |b: &[u8]| -> Vec<u8> {
+            let mut v: Value = serde_json::from_slice(b)
+                .unwrap_or_else(|e| panic!("{name} does not parse ({e})"));
+            strip_timing(&mut v);
+            serde_json::to_vec(&v).unwrap()
+        };
+        let normal = match name.as_str() {
+            "summary.json" => json(&bytes),
+            "log.jsonl" => bytes
+                .split(|b| *b == b'\n')
+                .filter(|l| !l.is_empty())
+                .flat_map(|l| {
+                    let mut v = json(l);
+                    v.push(b'\n');
+                    v
+                })
+                .collect(),
+            "checkpoint.json" => {
+                let nl = bytes.iter().position(|b| *b == b'\n').expect("a header");
+                json(&bytes[nl + 1..])
+            }
+            "runs.csv" => {
+                let text = String::from_utf8(bytes).unwrap();
+                let col = text
+                    .lines()
+                    .next()
+                    .unwrap()
+                    .split(',')
+                    .position(|c| c == "wall_time")
+                    .expect("runs.csv has a wall_time column");
+                text.lines()
+                    .map(|l| {
+                        let mut cells: Vec<&str> = l.split(',').collect();
+                        cells.remove(col);
+                        cells.join(",") + "\n"
+                    })
+                    .collect::<String>()
+                    .into_bytes()
+            }
+            _ => bytes,
+        };
+        files.insert(name, normal);
+    }
+    files
+}
+
+/// Compare two folders file by file, naming the first file that differs.
+fn assert_same_files(whole: &Path, other: &Path, what: &str) {
+    let a = folder_bytes(whole);
+    let b = folder_bytes(other);
+    assert_eq!(
+        a.keys().collect::<Vec<_>>(),
+        b.keys().collect::<Vec<_>>(),
+        "{what}: not the same files"
+    );
+    for (name, bytes) in &a {
+        assert!(
+            bytes == &b[name],
+            "{what}: {name} differs from the uninterrupted run's"
+        );
+    }
+}
+
+/// Wait until `dir`'s log has at least `lines` lines (or the child ended).
+fn wait_for_log(child: &mut Child, dir: &Path, lines: usize) {
+    let start = Instant::now();
+    loop {
+        let n = std::fs::read_to_string(dir.join("log.jsonl"))
+            .map(|t| t.lines().count())
+            .unwrap_or(0);
+        if n >= lines || child.try_wait().unwrap().is_some() {
+            return;
+        }
+        assert!(
+            start.elapsed() < Duration::from_secs(120),
+            "the run never wrote {lines} log lines"
+        );
+        std::thread::sleep(Duration::from_millis(5));
+    }
+}
+
+fn spawn(args: &[String]) -> Child {
+    maple_of(args)
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap()
+}
+
+/// Send `signal` (KILL, TERM, INT) to `child` and reap it.
+fn signal(child: &mut Child, signal: &str) {
+    let status = std::process::Command::new("kill")
+        .args([format!("-{signal}"), child.id().to_string()])
+        .stderr(Stdio::null())
+        .status()
+        .unwrap();
+    // `kill` fails only when the child already ended; either way reap it.
+    let _ = status;
+    child.wait().unwrap();
+}
+
+#[test]
+fn issue_10_a_second_process_is_refused_with_the_holders_pid_until_the_holder_dies() {
+    let tmp = temp_dir();
+    let cfg = every_iteration(tmp.path());
+    let dir = tmp.path().join("run");
+    let long = train_args(&dir, &cfg, &["--iterations", "100000"]);
+    let mut child = spawn(&long);
+    wait_for_log(&mut child, &dir, 3);
+    assert!(child.try_wait().unwrap().is_none(), "the run ended early");
+    let pid = child.id().to_string();
+    assert_eq!(
+        std::fs::read_to_string(dir.join(".lock")).unwrap().trim(),
+        pid
+    );
+    let holder = format!("in use by process {pid}");
+    let e = refused(&["train", "--resume", s(&dir)]);
+    assert!(e.contains(&holder), "{e}");
+    let e = refused(&["reuse", "--run", s(&dir)]);
+    assert!(e.contains(&holder), "{e}");
+    // A second fresh start on the folder is refused too (it holds a run).
+    let (out, _, e) = run(maple_of(&train_args(&dir, &cfg, &[])));
+    assert_eq!(out.status.code(), Some(1), "{e}");
+    assert!(e.contains(&holder) || e.contains("already holds a run"), "{e}");
+
+    // SIGKILL: the kernel releases the lock; a resume may take it.
+    child.kill().unwrap();
+    child.wait().unwrap();
+    let mut again = spawn(&[
+        "train".into(),
+        "--resume".into(),
+        s(&dir).into(),
+    ]);
+    let n = std::fs::read_to_string(dir.join("log.jsonl"))
+        .unwrap()
+        .lines()
+        .count();
+    wait_for_log(&mut again, &dir, n + 2);
+    assert!(again.try_wait().unwrap().is_none(), "the resume ended: {:?}", again.try_wait());
+    assert_eq!(
+        std::fs::read_to_string(dir.join(".lock")).unwrap().trim(),
+        again.id().to_string()
+    );
+    again.kill().unwrap();
+    again.wait().unwrap();
+}
+
+#[test]
+fn issue_10_out_on_a_folder_of_other_files_is_refused_and_the_files_kept() {
+    let tmp = temp_dir();
+    let cfg = every_iteration(tmp.path());
+    let mine = tmp.path().join("mine");
+    std::fs::create_dir(&mine).unwrap();
+    std::fs::write(mine.join("thesis.tex"), "my own work").unwrap();
+    let args = train_args(&mine, &cfg, &[]);
+    let e = refused(&args.iter().map(String::as_str).collect::<Vec<_>>());
+    assert!(e.contains("not a maple run folder") && e.contains("thesis.tex"), "{e}");
+    let names: Vec<_> = std::fs::read_dir(&mine).unwrap().map(|e| e.unwrap().file_name()).collect();
+    assert_eq!(names, ["thesis.tex"]);
+    assert_eq!(std::fs::read_to_string(mine.join("thesis.tex")).unwrap(), "my own work");
+    // A config.json that is not maple's does not make a folder a run.
+    std::fs::write(mine.join("config.json"), "{\"theme\": \"dark\"}").unwrap();
+    let e = refused(&args.iter().map(String::as_str).collect::<Vec<_>>());
+    assert!(e.contains("not a maple run config"), "{e}");
+    // `--resume` on it is refused too, without writing.
+    let e = refused(&["train", "--resume", s(&tmp.path().join("nothing-here"))]);
+    assert!(e.contains("no config.json"), "{e}");
+    assert!(!tmp.path().join("nothing-here").exists());
+
+    // An empty folder is accepted, as is a maple run that never reached a checkpoint.
+    let empty = tmp.path().join("empty");
+    std::fs::create_dir(&empty).unwrap();
+    ok(&train_args(&empty, &cfg, &[]));
+    for f in ["checkpoint.json", "summary.json"] {
+        std::fs::remove_file(empty.join(f)).unwrap();
+    }
+    ok(&train_args(&empty, &cfg, &[]));
+}
+
+#[test]
+fn issue_10_a_run_that_cannot_start_leaves_no_folder() {
+    let tmp = temp_dir();
+    let dir = tmp.path().join("never");
+    // The toy plugin refuses options (a config's [[task_params]] become options).
+    let options = tmp.path().join("options.toml");
+    std::fs::write(
+        &options,
+        "[[task_params]]\nname = \"goal_angle\"\nlow = 0.0\nhigh = 1.0\n",
+    )
+    .unwrap();
+    let zero = tmp.path().join("zero.toml");
+    std::fs::write(&zero, "train_tasks = 0\n").unwrap();
+    for (args, needle) in [
+        (vec!["--env", "Nope-v0"], "Nope-v0"),
+        (vec!["--config", s(&options)], "PointGoal-v0"),
+        (vec!["--config", s(&zero)], "train_tasks"),
+        (vec!["--plugin", s(&tmp.path().join("missing.so"))], "missing.so"),
+    ] {
+        let mut a = vec!["train", "--env", "PointGoal-v0", "--out", s(&dir)];
+        a.extend(args.iter());
+        let e = refused(&a);
+        assert!(e.contains(needle), "{args:?}: {e}");
+        assert!(!dir.exists(), "{args:?} left {}", dir.display());
+    }
+}
+
+/// A finished short run and the same run with `summary.json` removed, as a
+/// run killed after its last checkpoint would be.
+fn finished_run(tmp: &Path, name: &str) -> PathBuf {
+    let dir = tmp.join(name);
+    ok(&train_args(&dir, &every_iteration(tmp), &[]));
+    dir
+}
+
+#[test]
+fn issue_10_an_edited_checkpoint_or_config_is_refused_naming_the_file() {
+    let tmp = temp_dir();
+    let dir = finished_run(tmp.path(), "run");
+    std::fs::remove_file(dir.join("summary.json")).unwrap();
+    let before = folder_bytes(&dir);
+
+    let ckpt = dir.join("checkpoint.json");
+    let good = std::fs::read(&ckpt).unwrap();
+    let text = String::from_utf8(good.clone()).unwrap();
+    // Change one digit of the payload.
+    let at = text.find("\"env_steps\":").unwrap() + "\"env_steps\":".len();
+    let mut bad = good.clone();
+    bad[at] = if bad[at] == b'9' { b'8' } else { bad[at] + 1 };
+    std::fs::write(&ckpt, &bad).unwrap();
+    let (out, _, e) = resume(&dir, &[]);
+    assert_eq!(out.status.code(), Some(1), "{e}");
+    assert!(e.contains("checkpoint.json") && e.contains("checksum mismatch"), "{e}");
+    std::fs::write(&ckpt, &good).unwrap();
+    assert_eq!(folder_bytes(&dir), before, "a refused resume wrote");
+
+    let config = dir.join("config.json");
+    let original = std::fs::read_to_string(&config).unwrap();
+    let edited = original.replace("\"seed\": 7", "\"seed\": 8");
+    assert_ne!(edited, original);
+    std::fs::write(&config, &edited).unwrap();
+    let (out, _, e) = resume(&dir, &[]);
+    assert_eq!(out.status.code(), Some(1), "{e}");
+    assert!(e.contains("config.json changed"), "{e}");
+    std::fs::write(&config, &original).unwrap();
+    assert_eq!(folder_bytes(&dir), before, "a refused resume wrote");
+
+    let (out, _, e) = resume(&dir, &[]);
+    assert!(out.status.success(), "{e}");
+}
+
+#[test]
+fn issue_10_the_log_after_a_resume_is_that_of_an_uninterrupted_run() {
+    let tmp = temp_dir();
+    let whole = finished_run(tmp.path(), "whole");
+
+    // Resuming a finished run rewrites nothing, wall time included.
+    let raw = |d: &Path| -> BTreeMap<String, Vec<u8>> {
+        std::fs::read_dir(d)
+            .unwrap()
+            .map(|e| {
+                let e = e.unwrap();
+                (e.file_name().to_string_lossy().into_owned(), std::fs::read(e.path()).unwrap())
+            })
+            .collect()
+    };
+    let before = raw(&whole);
+    let (out, stdout, e) = resume(&whole, &[]);
+    assert!(out.status.success(), "{e}");
+    assert_eq!(raw(&whole), before, "resuming a finished run rewrote files");
+    assert_eq!(stdout.trim_end().as_bytes(), before["summary.json"].trim_ascii_end());
+
+    // A restart without a checkpoint leaves no stale line.
+    let stale = tmp.path().join("stale");
+    ok(&train_args(&stale, &every_iteration(tmp.path()), &[]));
+    for f in ["checkpoint.json", "summary.json"] {
+        std::fs::remove_file(stale.join(f)).unwrap();
+    }
+    let (out, _, e) = resume(&stale, &[]);
+    assert!(out.status.success(), "{e}");
+    assert!(e.contains("no checkpoint"), "{e}");
+    assert_same_files(&whole, &stale, "restart without a checkpoint");
+
+    // A log shorter than the checkpoint says is refused, not padded.
+    let short = tmp.path().join("short");
+    ok(&train_args(&short, &every_iteration(tmp.path()), &[]));
+    std::fs::remove_file(short.join("summary.json")).unwrap();
+    let log = short.join("log.jsonl");
+    let bytes = std::fs::read(&log).unwrap();
+    std::fs::write(&log, &bytes[..bytes.len() / 2]).unwrap();
+    let (out, _, e) = resume(&short, &[]);
+    assert_eq!(out.status.code(), Some(1), "{e}");
+    assert!(e.contains("log.jsonl") && e.contains("fewer than"), "{e}");
+    assert!(!std::fs::read(&log).unwrap().contains(&0u8), "NUL bytes in the log");
+    // A log that was edited inside a line where the checkpoint says it ends.
+    let mut cut = bytes.clone();
+    let last_nl = cut[..cut.len() - 1].iter().rposition(|b| *b == b'\n').unwrap();
+    cut[last_nl] = b' ';
+    std::fs::write(&log, &cut).unwrap();
+    let (out, _, e) = resume(&short, &[]);
+    assert_eq!(out.status.code(), Some(1), "{e}");
+    assert!(e.contains("not the end of a line"), "{e}");
+}
+
+/// Kill `args`' run at a moment and with a signal drawn from `rng`, resume
+/// (with `--threads` other than the run's) until it finishes; returns the kills.
+fn kill_and_resume(args: &[String], dir: &Path, rng: &mut u64, max_kills: u32) -> u32 {
+    const SIGNALS: [&str; 3] = ["KILL", "TERM", "INT"];
+    let mut kills = 0;
+    let mut child = spawn(args);
+    loop {
+        if kills < max_kills {
+            // A random moment: after 0..40 ms more of log lines, then 0..30 ms.
+            let lines = std::fs::read_to_string(dir.join("log.jsonl"))
+                .map(|t| t.lines().count())
+                .unwrap_or(0);
+            wait_for_log(&mut child, dir, lines + (next(rng) % 40) as usize);
+            std::thread::sleep(Duration::from_millis(next(rng) % 30));
+            let sig = SIGNALS[(next(rng) % 3) as usize];
+            if child.try_wait().unwrap().is_none() {
+                signal(&mut child, sig);
+                kills += 1;
+            } else {
+                child.wait().unwrap();
+            }
+        } else {
+            let status = child.wait().unwrap();
+            assert!(status.success(), "the last resume of {} failed", dir.display());
+        }
+        if dir.join("summary.json").exists() {
+            // Finished (possibly while being killed after the summary); one
+            // more resume must leave every file as it is.
+            let before = folder_bytes(dir);
+            let (out, _, e) = resume(dir, &["--threads", "2"]);
+            assert!(out.status.success(), "{e}");
+            assert_eq!(folder_bytes(dir), before);
+            return kills;
+        }
+        child = spawn(&[
+            "train".into(),
+            "--resume".into(),
+            s(dir).into(),
+            "--threads".into(),
+            "2".into(),
+        ]);
+    }
+}
+
+/// SplitMix64: the soak's moments and signals, from a seed it prints.
+fn next(state: &mut u64) -> u64 {
+    *state = state.wrapping_add(0x9E37_79B9_7F4A_7C15);
+    let mut z = *state;
+    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+    z ^ (z >> 31)
+}
+
+#[test]
+fn issue_10_soak_killed_at_random_moments_resumes_to_the_same_files() {
+    let runs: u32 = std::env::var("MAPLE_SOAK_RUNS")
+        .ok()
+        .map(|v| v.parse().expect("MAPLE_SOAK_RUNS is a number"))
+        .unwrap_or(3);
+    let seed: u64 = std::env::var("MAPLE_SOAK_SEED")
+        .ok()
+        .map(|v| v.parse().expect("MAPLE_SOAK_SEED is a number"))
+        .unwrap_or(1);
+    let tmp = temp_dir();
+    let cfg = every_iteration(tmp.path());
+    // Each setting's uninterrupted run, then `runs` killed-and-resumed copies.
+    let settings: [&[&str]; 3] = [
+        &["--method", "maple-p", "--optimizer", "cmaes"],
+        &["--method", "maple-r", "--optimizer", "racos"],
+        &["--method", "single", "--optimizer", "cmaes"],
+    ];
+    let wholes: Vec<PathBuf> = settings
+        .iter()
+        .enumerate()
+        .map(|(i, extra)| {
+            let d = tmp.path().join(format!("whole-{i}"));
+            ok(&train_args(&d, &cfg, extra));
+            d
+        })
+        .collect();
+    let start = Instant::now();
+    let mut rng = seed;
+    let (mut kills, mut mismatches) = (0u32, 0u32);
+    for r in 0..runs {
+        let i = r as usize % settings.len();
+        let dir = tmp.path().join(format!("cut-{r}"));
+        let max_kills = 1 + (next(&mut rng) % 3) as u32;
+        kills += kill_and_resume(&train_args(&dir, &cfg, settings[i]), &dir, &mut rng, max_kills);
+        let same = std::panic::catch_unwind(|| assert_same_files(&wholes[i], &dir, "soak"));
+        if let Err(e) = same {
+            mismatches += 1;
+            eprintln!("soak run {r} ({:?}): {:?}", settings[i], e.downcast_ref::<String>());
+        }
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+    eprintln!(
+        "soak: seed {seed}, {runs} runs, {kills} kills, {mismatches} mismatches, {:.1} s",
+        start.elapsed().as_secs_f64()
+    );
+    assert_eq!(mismatches, 0, "resumed runs differ from the uninterrupted ones");
+}
+
+#[test]
+fn issue_10_a_run_on_a_third_party_plugin_records_it_and_reloads_it_without_plugin() {
+    let tmp = temp_dir();
+    let lib = compile_c_plugin(
+        "env_plugins/examples/c_point_mass/point_mass.c",
+        tmp.path(),
+        "libthird_party_point_mass.so",
+        &[],
+    );
+    let dir = tmp.path().join("run");
+    let (out, _, e) = run(maple(&[
+        "train",
+        "--env",
+        "CPointMass-v0",
+        "--method",
+        "maple-p",
+        "--optimizer",
+        "cmaes",
+        "--train-tasks",
+        "3",
+        "--iterations",
+        "2",
+        "--depth",
+        "1",
+        "--plugin",
+        s(&lib),
+        "--out",
+        s(&dir),
+    ]));
+    assert!(out.status.success(), "{e}");
+    let record: Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("plugins.json")).unwrap()).unwrap();
+    let p = &record["plugins"][0];
+    assert_eq!(p["env"], "CPointMass-v0");
+    assert_eq!(
+        p["path"].as_str().unwrap(),
+        std::fs::canonicalize(&lib).unwrap().to_str().unwrap()
+    );
+    assert_eq!(p["checksum"].as_str().unwrap().len(), 16);
+
+    // reuse and --resume find the plugin themselves.
+    let (out, _, e) = run(maple(&["reuse", "--run", s(&dir), "--test-tasks", "2"]));
+    assert!(out.status.success(), "{e}");
+    std::fs::remove_file(dir.join("summary.json")).unwrap();
+    let (out, _, e) = resume(&dir, &[]);
+    assert!(out.status.success(), "{e}");
+
+    // A changed plugin file is refused unless allowed.
+    let mut bytes = std::fs::read(&lib).unwrap();
+    bytes.extend_from_slice(b"rebuilt");
+    std::fs::write(&lib, &bytes).unwrap();
+    let e = refused(&["reuse", "--run", s(&dir), "--test-tasks", "2"]);
+    assert!(e.contains("changed") && e.contains("--allow-changed-plugin"), "{e}");
+    std::fs::remove_file(dir.join("summary.json")).unwrap();
+    let (out, _, e) = resume(&dir, &[]);
+    assert_eq!(out.status.code(), Some(1), "{e}");
+    assert!(e.contains("--allow-changed-plugin"), "{e}");
+    let (out, _, e) = run(maple(&[
+        "reuse",
+        "--run",
+        s(&dir),
+        "--test-tasks",
+        "2",
+        "--allow-changed-plugin",
+    ]));
+    assert!(out.status.success(), "{e}");
+    assert!(e.contains("warning"), "{e}");
+
+    // A plugin that is gone is named, with the way out.
+    std::fs::remove_file(&lib).unwrap();
+    let e = refused(&["reuse", "--run", s(&dir)]);
+    assert!(e.contains("no longer there") && e.contains("--plugin"), "{e}");
+}
