@@ -14,33 +14,35 @@ use std::path::{Path, PathBuf};
 use std::process::{Child, Stdio};
 use std::time::{Duration, Instant};
 
-/// `maple train` of a short toy run into `dir` (checkpoint every iteration).
+/// `maple train` of a short toy run into `dir` (checkpoint every iteration);
+/// `extra` holds flag-value pairs that replace the defaults' or add to them.
 fn train_args(dir: &Path, cfg: &Path, extra: &[&str]) -> Vec<String> {
-    let mut v: Vec<String> = [
-        "train",
-        "--env",
-        "PointGoal-v0",
-        "--method",
-        "maple-p",
-        "--optimizer",
-        "cmaes",
-        "--train-tasks",
-        "4",
-        "--depth",
-        "2",
-        "--iterations",
-        "15",
-        "--seed",
-        "7",
-        "--threads",
-        "1",
-        "--json",
+    let mut flags: Vec<(String, String)> = [
+        ("--env", "PointGoal-v0"),
+        ("--method", "maple-p"),
+        ("--optimizer", "cmaes"),
+        ("--train-tasks", "4"),
+        ("--depth", "2"),
+        ("--iterations", "15"),
+        ("--seed", "7"),
+        ("--threads", "1"),
+        ("--out", s(dir)),
+        ("--config", s(cfg)),
     ]
     .iter()
-    .map(|s| s.to_string())
+    .map(|(f, v)| (f.to_string(), v.to_string()))
     .collect();
-    v.extend(["--out".into(), s(dir).into(), "--config".into(), s(cfg).into()]);
-    v.extend(extra.iter().map(|s| s.to_string()));
+    for pair in extra.chunks(2) {
+        match flags.iter_mut().find(|(f, _)| f == pair[0]) {
+            Some(slot) => slot.1 = pair[1].to_string(),
+            None => flags.push((pair[0].to_string(), pair[1].to_string())),
+        }
+    }
+    let mut v = vec!["train".to_string(), "--json".to_string()];
+    for (f, val) in flags {
+        v.push(f);
+        v.push(val);
+    }
     v
 }
 
@@ -304,7 +306,10 @@ fn issue_10_a_run_that_cannot_start_leaves_no_folder() {
         (vec!["--config", s(&zero)], "train_tasks"),
         (vec!["--plugin", s(&tmp.path().join("missing.so"))], "missing.so"),
     ] {
-        let mut a = vec!["train", "--env", "PointGoal-v0", "--out", s(&dir)];
+        let mut a = vec!["train", "--out", s(&dir)];
+        if args[0] != "--env" {
+            a.extend(["--env", "PointGoal-v0"]);
+        }
         a.extend(args.iter());
         let e = refused(&a);
         assert!(e.contains(needle), "{args:?}: {e}");
@@ -399,11 +404,10 @@ fn issue_10_the_log_after_a_resume_is_that_of_an_uninterrupted_run() {
     assert_eq!(out.status.code(), Some(1), "{e}");
     assert!(e.contains("log.jsonl") && e.contains("fewer than"), "{e}");
     assert!(!std::fs::read(&log).unwrap().contains(&0u8), "NUL bytes in the log");
-    // A log that was edited inside a line where the checkpoint says it ends.
-    let mut cut = bytes.clone();
-    let last_nl = cut[..cut.len() - 1].iter().rposition(|b| *b == b'\n').unwrap();
-    cut[last_nl] = b' ';
-    std::fs::write(&log, &cut).unwrap();
+    // A log edited so that the checkpoint's length ends inside a line.
+    let mut shifted = bytes.clone();
+    shifted.insert(0, b' ');
+    std::fs::write(&log, &shifted).unwrap();
     let (out, _, e) = resume(&short, &[]);
     assert_eq!(out.status.code(), Some(1), "{e}");
     assert!(e.contains("not the end of a line"), "{e}");
