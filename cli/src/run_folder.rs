@@ -19,11 +19,11 @@
 
 use crate::config::RunConfig;
 use crate::csv_file::CsvFile;
+use crate::plots::{Figure, HeatMap, Panel, Series};
 use crate::plugins::PluginRecord;
 use crate::run_lock::{LOCK_FILE, RunLock};
-use anyhow::{Context, bail};
-use crate::plots::{Figure, HeatMap, Panel, Series};
 use crate::train::{mean, write};
+use anyhow::{Context, bail};
 use maple_core::maple::{StageTimes, TrainOutcome};
 use serde::Serialize;
 use std::path::Path;
@@ -149,7 +149,8 @@ pub(crate) fn start_fresh(
     check_fresh(dir)?;
     match std::fs::remove_file(dir.join("log.jsonl")) {
         Err(e) if e.kind() != std::io::ErrorKind::NotFound => {
-            return Err(e).with_context(|| format!("cannot remove the stale log in {}", dir.display()));
+            return Err(e)
+                .with_context(|| format!("cannot remove the stale log in {}", dir.display()));
         }
         _ => {}
     }

@@ -343,8 +343,7 @@ pub(crate) fn train_in(
 /// checkpoints to the config they were written under.
 fn config_digest(dir: &Path) -> anyhow::Result<String> {
     let path = dir.join("config.json");
-    let bytes =
-        std::fs::read(&path).with_context(|| format!("cannot read {}", path.display()))?;
+    let bytes = std::fs::read(&path).with_context(|| format!("cannot read {}", path.display()))?;
     Ok(maple_core::artifact::checksum(&bytes))
 }
 

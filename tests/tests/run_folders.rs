@@ -109,8 +109,8 @@ fn folder_bytes(dir: &Path) -> BTreeMap<String, Vec<u8>> {
         let name = entry.file_name().to_string_lossy().into_owned();
         let bytes = std::fs::read(entry.path()).unwrap();
         let json = |b: &[u8]| -> Vec<u8> {
-            let mut v: Value = serde_json::from_slice(b)
-                .unwrap_or_else(|e| panic!("{name} does not parse ({e})"));
+            let mut v: Value =
+                serde_json::from_slice(b).unwrap_or_else(|e| panic!("{name} does not parse ({e})"));
             strip_timing(&mut v);
             serde_json::to_vec(&v).unwrap()
         };
@@ -231,22 +231,25 @@ fn issue_10_a_second_process_is_refused_with_the_holders_pid_until_the_holder_di
     // A second fresh start on the folder is refused too (it holds a run).
     let (out, _, e) = run(maple_of(&train_args(&dir, &cfg, &[])));
     assert_eq!(out.status.code(), Some(1), "{e}");
-    assert!(e.contains(&holder) || e.contains("already holds a run"), "{e}");
+    assert!(
+        e.contains(&holder) || e.contains("already holds a run"),
+        "{e}"
+    );
 
     // SIGKILL: the kernel releases the lock; a resume may take it.
     child.kill().unwrap();
     child.wait().unwrap();
-    let mut again = spawn(&[
-        "train".into(),
-        "--resume".into(),
-        s(&dir).into(),
-    ]);
+    let mut again = spawn(&["train".into(), "--resume".into(), s(&dir).into()]);
     let n = std::fs::read_to_string(dir.join("log.jsonl"))
         .unwrap()
         .lines()
         .count();
     wait_for_log(&mut again, &dir, n + 2);
-    assert!(again.try_wait().unwrap().is_none(), "the resume ended: {:?}", again.try_wait());
+    assert!(
+        again.try_wait().unwrap().is_none(),
+        "the resume ended: {:?}",
+        again.try_wait()
+    );
     assert_eq!(
         std::fs::read_to_string(dir.join(".lock")).unwrap().trim(),
         again.id().to_string()
@@ -264,10 +267,19 @@ fn issue_10_out_on_a_folder_of_other_files_is_refused_and_the_files_kept() {
     std::fs::write(mine.join("thesis.tex"), "my own work").unwrap();
     let args = train_args(&mine, &cfg, &[]);
     let e = refused(&args.iter().map(String::as_str).collect::<Vec<_>>());
-    assert!(e.contains("not a maple run folder") && e.contains("thesis.tex"), "{e}");
-    let names: Vec<_> = std::fs::read_dir(&mine).unwrap().map(|e| e.unwrap().file_name()).collect();
+    assert!(
+        e.contains("not a maple run folder") && e.contains("thesis.tex"),
+        "{e}"
+    );
+    let names: Vec<_> = std::fs::read_dir(&mine)
+        .unwrap()
+        .map(|e| e.unwrap().file_name())
+        .collect();
     assert_eq!(names, ["thesis.tex"]);
-    assert_eq!(std::fs::read_to_string(mine.join("thesis.tex")).unwrap(), "my own work");
+    assert_eq!(
+        std::fs::read_to_string(mine.join("thesis.tex")).unwrap(),
+        "my own work"
+    );
     // A config.json that is not maple's does not make a folder a run.
     std::fs::write(mine.join("config.json"), "{\"theme\": \"dark\"}").unwrap();
     let e = refused(&args.iter().map(String::as_str).collect::<Vec<_>>());
@@ -304,7 +316,10 @@ fn issue_10_a_run_that_cannot_start_leaves_no_folder() {
         (vec!["--env", "Nope-v0"], "Nope-v0"),
         (vec!["--config", s(&options)], "PointGoal-v0"),
         (vec!["--config", s(&zero)], "train_tasks"),
-        (vec!["--plugin", s(&tmp.path().join("missing.so"))], "missing.so"),
+        (
+            vec!["--plugin", s(&tmp.path().join("missing.so"))],
+            "missing.so",
+        ),
     ] {
         let mut a = vec!["train", "--out", s(&dir)];
         if args[0] != "--env" {
@@ -342,7 +357,10 @@ fn issue_10_an_edited_checkpoint_or_config_is_refused_naming_the_file() {
     std::fs::write(&ckpt, &bad).unwrap();
     let (out, _, e) = resume(&dir, &[]);
     assert_eq!(out.status.code(), Some(1), "{e}");
-    assert!(e.contains("checkpoint.json") && e.contains("checksum mismatch"), "{e}");
+    assert!(
+        e.contains("checkpoint.json") && e.contains("checksum mismatch"),
+        "{e}"
+    );
     std::fs::write(&ckpt, &good).unwrap();
     assert_eq!(folder_bytes(&dir), before, "a refused resume wrote");
 
@@ -372,7 +390,10 @@ fn issue_10_the_log_after_a_resume_is_that_of_an_uninterrupted_run() {
             .unwrap()
             .map(|e| {
                 let e = e.unwrap();
-                (e.file_name().to_string_lossy().into_owned(), std::fs::read(e.path()).unwrap())
+                (
+                    e.file_name().to_string_lossy().into_owned(),
+                    std::fs::read(e.path()).unwrap(),
+                )
             })
             .collect()
     };
@@ -380,7 +401,10 @@ fn issue_10_the_log_after_a_resume_is_that_of_an_uninterrupted_run() {
     let (out, stdout, e) = resume(&whole, &[]);
     assert!(out.status.success(), "{e}");
     assert_eq!(raw(&whole), before, "resuming a finished run rewrote files");
-    assert_eq!(stdout.trim_end().as_bytes(), before["summary.json"].trim_ascii_end());
+    assert_eq!(
+        stdout.trim_end().as_bytes(),
+        before["summary.json"].trim_ascii_end()
+    );
 
     // A restart without a checkpoint leaves no stale line.
     let stale = tmp.path().join("stale");
@@ -403,7 +427,10 @@ fn issue_10_the_log_after_a_resume_is_that_of_an_uninterrupted_run() {
     let (out, _, e) = resume(&short, &[]);
     assert_eq!(out.status.code(), Some(1), "{e}");
     assert!(e.contains("log.jsonl") && e.contains("fewer than"), "{e}");
-    assert!(!std::fs::read(&log).unwrap().contains(&0u8), "NUL bytes in the log");
+    assert!(
+        !std::fs::read(&log).unwrap().contains(&0u8),
+        "NUL bytes in the log"
+    );
     // A log edited so that the checkpoint's length ends inside a line.
     let mut shifted = bytes.clone();
     shifted.insert(0, b' ');
@@ -436,7 +463,11 @@ fn kill_and_resume(args: &[String], dir: &Path, rng: &mut u64, max_kills: u32) -
             }
         } else {
             let status = child.wait().unwrap();
-            assert!(status.success(), "the last resume of {} failed", dir.display());
+            assert!(
+                status.success(),
+                "the last resume of {} failed",
+                dir.display()
+            );
         }
         if dir.join("summary.json").exists() {
             // Finished (possibly while being killed after the summary); one
@@ -500,11 +531,20 @@ fn issue_10_soak_killed_at_random_moments_resumes_to_the_same_files() {
         let i = r as usize % settings.len();
         let dir = tmp.path().join(format!("cut-{r}"));
         let max_kills = 1 + (next(&mut rng) % 3) as u32;
-        kills += kill_and_resume(&train_args(&dir, &cfg, settings[i]), &dir, &mut rng, max_kills);
+        kills += kill_and_resume(
+            &train_args(&dir, &cfg, settings[i]),
+            &dir,
+            &mut rng,
+            max_kills,
+        );
         let same = std::panic::catch_unwind(|| assert_same_files(&wholes[i], &dir, "soak"));
         if let Err(e) = same {
             mismatches += 1;
-            eprintln!("soak run {r} ({:?}): {:?}", settings[i], e.downcast_ref::<String>());
+            eprintln!(
+                "soak run {r} ({:?}): {:?}",
+                settings[i],
+                e.downcast_ref::<String>()
+            );
         }
         std::fs::remove_dir_all(&dir).unwrap();
     }
@@ -512,7 +552,10 @@ fn issue_10_soak_killed_at_random_moments_resumes_to_the_same_files() {
         "soak: seed {seed}, {runs} runs, {kills} kills, {mismatches} mismatches, {:.1} s",
         start.elapsed().as_secs_f64()
     );
-    assert_eq!(mismatches, 0, "resumed runs differ from the uninterrupted ones");
+    assert_eq!(
+        mismatches, 0,
+        "resumed runs differ from the uninterrupted ones"
+    );
 }
 
 #[test]
@@ -567,7 +610,10 @@ fn issue_10_a_run_on_a_third_party_plugin_records_it_and_reloads_it_without_plug
     bytes.extend_from_slice(b"rebuilt");
     std::fs::write(&lib, &bytes).unwrap();
     let e = refused(&["reuse", "--run", s(&dir), "--test-tasks", "2"]);
-    assert!(e.contains("changed") && e.contains("--allow-changed-plugin"), "{e}");
+    assert!(
+        e.contains("changed") && e.contains("--allow-changed-plugin"),
+        "{e}"
+    );
     std::fs::remove_file(dir.join("summary.json")).unwrap();
     let (out, _, e) = resume(&dir, &[]);
     assert_eq!(out.status.code(), Some(1), "{e}");
@@ -586,5 +632,8 @@ fn issue_10_a_run_on_a_third_party_plugin_records_it_and_reloads_it_without_plug
     // A plugin that is gone is named, with the way out.
     std::fs::remove_file(&lib).unwrap();
     let e = refused(&["reuse", "--run", s(&dir)]);
-    assert!(e.contains("no longer there") && e.contains("--plugin"), "{e}");
+    assert!(
+        e.contains("no longer there") && e.contains("--plugin"),
+        "{e}"
+    );
 }

@@ -230,7 +230,8 @@ impl Runner {
         let dir = self.runs_dir().join(&c.name);
         let summary_path = dir.join("summary.json");
         let factory = c.cfg.factory(registry)?;
-        std::fs::create_dir_all(&dir).with_context(|| format!("cannot create {}", dir.display()))?;
+        std::fs::create_dir_all(&dir)
+            .with_context(|| format!("cannot create {}", dir.display()))?;
         let _lock = crate::run_lock::RunLock::acquire(&dir)?;
         if summary_path.exists() {
             eprintln!("{tag}: finished earlier, read back");

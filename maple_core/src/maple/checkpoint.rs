@@ -93,9 +93,11 @@ pub(crate) fn parse(bytes: &[u8]) -> Result<Checkpoint, String> {
                 version: u32,
             }
             if let Ok(Legacy { version: 1 }) = serde_json::from_slice(bytes) {
-                return Err("written by an older maple (version 1: no checksum, not bound to \
+                return Err(
+                    "written by an older maple (version 1: no checksum, not bound to \
                      config.json); this maple cannot trust it: start the run again in a new folder"
-                    .into());
+                        .into(),
+                );
             }
             return Err(format!(
                 "not a maple checkpoint (bad header: {e}); the file is damaged"
