@@ -190,9 +190,18 @@ fn wait_for_log(child: &mut Child, dir: &Path, lines: usize) {
 }
 
 fn spawn(args: &[String]) -> Child {
+    spawn_logged(args, None)
+}
+
+/// Spawn with stderr into `log` (or nowhere).
+fn spawn_logged(args: &[String], log: Option<&Path>) -> Child {
+    let stderr = match log {
+        Some(p) => Stdio::from(std::fs::File::create(p).unwrap()),
+        None => Stdio::null(),
+    };
     maple_of(args)
         .stdout(Stdio::null())
-        .stderr(Stdio::null())
+        .stderr(stderr)
         .spawn()
         .unwrap()
 }
@@ -445,7 +454,8 @@ fn issue_10_the_log_after_a_resume_is_that_of_an_uninterrupted_run() {
 fn kill_and_resume(args: &[String], dir: &Path, rng: &mut u64, max_kills: u32) -> u32 {
     const SIGNALS: [&str; 3] = ["KILL", "TERM", "INT"];
     let mut kills = 0;
-    let mut child = spawn(args);
+    let stderr = dir.with_extension("stderr");
+    let mut child = spawn_logged(args, Some(&stderr));
     loop {
         if kills < max_kills {
             // A random moment: after 0..40 ms more of log lines, then 0..30 ms.
@@ -465,8 +475,9 @@ fn kill_and_resume(args: &[String], dir: &Path, rng: &mut u64, max_kills: u32) -
             let status = child.wait().unwrap();
             assert!(
                 status.success(),
-                "the last resume of {} failed",
-                dir.display()
+                "the last resume of {} failed: {}",
+                dir.display(),
+                std::fs::read_to_string(&stderr).unwrap_or_default()
             );
         }
         if dir.join("summary.json").exists() {
@@ -478,13 +489,16 @@ fn kill_and_resume(args: &[String], dir: &Path, rng: &mut u64, max_kills: u32) -
             assert_eq!(folder_bytes(dir), before);
             return kills;
         }
-        child = spawn(&[
-            "train".into(),
-            "--resume".into(),
-            s(dir).into(),
-            "--threads".into(),
-            "2".into(),
-        ]);
+        // Killed before config.json was written: nothing to resume, start again.
+        let again: Vec<String> = if dir.join("config.json").exists() {
+            ["train", "--resume", s(dir), "--threads", "2"]
+                .iter()
+                .map(|a| a.to_string())
+                .collect()
+        } else {
+            args.to_vec()
+        };
+        child = spawn_logged(&again, Some(&stderr));
     }
 }
 
