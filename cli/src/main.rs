@@ -36,6 +36,7 @@ mod plugins;
 mod progress;
 mod reuse;
 mod run_folder;
+mod run_lock;
 mod stdout;
 mod train;
 

@@ -40,9 +40,17 @@ pub fn run(a: ReuseArgs) -> anyhow::Result<ExitCode> {
     check_range("--test-tasks", a.test_tasks, TEST_TASKS)?;
     check_range("--episodes", a.episodes, EPISODES)?;
     check_threads("--threads", a.threads)?;
-    let cfg = RunConfig::load_json(&a.run.join("config.json"))?;
+    let config = a.run.join("config.json");
+    anyhow::ensure!(
+        config.is_file(),
+        "{} is not a maple run folder (it has no config.json)",
+        a.run.display()
+    );
+    // reuse-s<seed>.* are written into the run folder: one writer at a time.
+    let _lock = crate::run_lock::RunLock::acquire(&a.run)?;
+    let cfg = RunConfig::load_json(&config)?;
     let meta = MetaPolicy::load(&a.run.join("meta_policy.json"))?;
-    let registry = crate::plugins::registry(&a.plugins)?;
+    let registry = crate::plugins::registry_for_run(&a.run, &a.plugins)?;
     let factory = cfg.factory(&registry)?;
     let tasks = meta
         .distribution
