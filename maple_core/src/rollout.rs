@@ -105,7 +105,9 @@ pub struct EpisodeOutcome {
     pub stats: Option<RunningStats>,
 }
 
-/// A recorded episode for gradient methods. Inputs are normalised and joined with the feature.
+/// A recorded episode for gradient methods. Inputs are the policy's, step by
+/// step: the normalised observation joined with the feature (and, for the
+/// LSTM, the previous action, reward and done flag).
 #[derive(Debug, Clone, Default, PartialEq)]
 pub struct Episode {
     /// Index of the task in its task set.
@@ -195,9 +197,12 @@ pub fn run_episode(
         )));
     }
     let max_steps = u64::from(env_spec.max_episode_steps);
+    let feedback = policy.feedback_offset();
+    // The action bounds, for the executed action fed back to a recurrent policy.
+    let bounds = feedback.map(|_| (env_spec.act_low.clone(), env_spec.act_high.clone()));
     let mut obs = vec![0.0; obs_dim];
     let mut input = vec![0.0; policy.input_dim()];
-    input[obs_dim..].copy_from_slice(spec.feature);
+    input[obs_dim..obs_dim + policy.feature_dim].copy_from_slice(spec.feature);
     let mut action = vec![0.0; act_dim];
     let mut state = policy.new_state();
     let mut stats = spec.collect_stats.then(|| RunningStats::new(obs_dim));
@@ -225,6 +230,21 @@ pub fn run_episode(
         steps += 1;
         if let Some(r) = record.as_deref_mut() {
             r.rewards.push(step.reward);
+        }
+        if let (Some(k), Some((low, high))) = (feedback, &bounds) {
+            // RL² feedback for the next step (layout in `Policy::feedback_offset`);
+            // the done flag stays 0: an episode that ends is not continued.
+            let (prev_action, rest) = input[k..].split_at_mut(act_dim);
+            for (((p, a), lo), hi) in prev_action
+                .iter_mut()
+                .zip(&action)
+                .zip(low)
+                .zip(high)
+            {
+                // max/min rather than clamp: never panics on malformed bounds.
+                *p = a.max(*lo).min(*hi);
+            }
+            rest[0] = step.reward;
         }
         if step.terminated {
             terminated = true;
@@ -289,4 +309,89 @@ pub fn evaluate_on_tasks(
         .map(|c| c.iter().map(|o| o.ret).sum::<f64>() / episodes as f64)
         .collect();
     Ok((means, steps))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::env::{EnvSpec, Step};
+    use crate::policy::PolicyArch;
+    use rand::SeedableRng;
+
+    /// Observation = step count; reward = 10 · t; actions in [−0.5, 0.5]; 4 steps.
+    struct Counter {
+        spec: EnvSpec,
+        t: f64,
+    }
+    impl Env for Counter {
+        fn spec(&self) -> &EnvSpec {
+            &self.spec
+        }
+        fn reset(&mut self, _: u64, obs: &mut [f64]) -> Result<(), EnvError> {
+            self.t = 0.0;
+            obs[0] = 0.0;
+            Ok(())
+        }
+        fn step(&mut self, _: &[f64], obs: &mut [f64], _: &mut [f64]) -> Result<Step, EnvError> {
+            self.t += 1.0;
+            obs[0] = self.t;
+            Ok(Step {
+                reward: 10.0 * self.t,
+                terminated: false,
+                truncated: false,
+            })
+        }
+    }
+
+    #[test]
+    fn the_lstm_sees_the_executed_action_the_reward_and_a_zero_done_flag() {
+        let spec = EnvSpec {
+            id: "Counter-v0".into(),
+            description: String::new(),
+            obs_dim: 1,
+            act_dim: 1,
+            act_low: vec![-0.5],
+            act_high: vec![0.5],
+            task_params: vec![],
+            reward_terms: vec![],
+            max_episode_steps: 4,
+        };
+        let mut env = Counter { spec, t: 0.0 };
+        let policy = Policy::new(PolicyArch::Lstm { hidden: 3 }, 1, 1, 1);
+        let params = policy.init_params(&mut crate::seed::Rng::seed_from_u64(2));
+        let normalizer = ObsNormalizer::new(1, false);
+        let mut ep = Episode::default();
+        let log_std = [1.0];
+        run_episode(
+            &mut env,
+            EpisodeSpec {
+                policy: &policy,
+                params: &params,
+                normalizer: &normalizer,
+                feature: &[0.25],
+                seed: 3,
+                actions: Actions::Gaussian { log_std: &log_std },
+                collect_stats: false,
+            },
+            Some(&mut ep),
+        )
+        .unwrap();
+        let d = policy.input_dim();
+        assert_eq!(d, 1 + 1 + 1 + 2);
+        let rows: Vec<&[f64]> = ep.inputs.chunks(d).chain([&ep.final_input[..]]).collect();
+        assert_eq!(rows.len(), 5);
+        assert_eq!(rows[0], &[0.0, 0.25, 0.0, 0.0, 0.0], "zeros at the first step");
+        for t in 1..5 {
+            let a = ep.actions[t - 1];
+            assert_eq!(rows[t][0], t as f64);
+            assert_eq!(rows[t][1], 0.25, "the feature");
+            assert_eq!(rows[t][2], a.clamp(-0.5, 0.5), "the executed action");
+            assert_eq!(rows[t][3], 10.0 * t as f64, "the raw reward");
+            assert_eq!(rows[t][4], 0.0, "done flag");
+        }
+        assert!(
+            ep.actions.iter().any(|a| a.abs() > 0.5),
+            "σ = e makes some sampled action leave the box, so the clip is tested"
+        );
+    }
 }

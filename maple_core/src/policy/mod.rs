@@ -1,7 +1,8 @@
 //! Policies over one flat parameter vector: linear, MLP (tanh) and LSTM.
 //!
 //! A policy maps an *input* (the normalised observation, optionally joined with
-//! a task-feature vector: MAPLE's τ or reward vector) to an action mean. The
+//! a task-feature vector: MAPLE's τ or reward vector; for the LSTM also the
+//! previous action, reward and done flag, see [`Policy::feedback_offset`]) to an action mean. The
 //! action is deterministic for evaluation; methods that sample (TRPO) add
 //! Gaussian noise around it. Actions are clipped into the env's bounds by the
 //! env host, not here.
@@ -24,15 +25,61 @@ use serde::{Deserialize, Serialize};
 use thiserror::Error;
 
 /// The shape of a policy network.
+///
+/// Stored (artifacts, checkpoints) as `"linear"`, `{"mlp": {"hidden": [..]}}`
+/// and `{"rl2_lstm": {"hidden": h}}`. The LSTM of earlier versions, stored as
+/// `{"lstm": ..}`, saw the observation alone: its parameter vector has another
+/// length and meaning, so reading it is refused with [`LEGACY_LSTM`] rather
+/// than misread.
 #[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "snake_case")]
+#[serde(try_from = "ArchRepr", into = "ArchRepr")]
 pub enum PolicyArch {
     /// `a = W x + b`.
     Linear,
     /// tanh MLP with these hidden sizes.
     Mlp { hidden: Vec<usize> },
-    /// One LSTM layer of `hidden` units, then a linear head; state carried through an episode.
+    /// One LSTM layer of `hidden` units, then a linear head, with RL²-style
+    /// inputs (observation ⊕ feature ⊕ previous action ⊕ previous reward ⊕
+    /// done flag); the state is carried through an episode and reset at the
+    /// next one (see [`Policy::feedback_offset`] for why).
     Lstm { hidden: usize },
+}
+
+/// Why a stored observation-only LSTM policy is refused.
+pub const LEGACY_LSTM: &str = "this file holds an LSTM policy from an earlier maple, whose input was the observation alone; \
+     this maple's LSTM is RL²-style (observation, previous action, previous reward, done flag) and cannot read it: \
+     train the run again";
+
+/// The stored form of [`PolicyArch`]: the old `lstm` tag is read only to be refused.
+#[derive(Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+enum ArchRepr {
+    Linear,
+    Mlp { hidden: Vec<usize> },
+    Lstm { hidden: usize },
+    Rl2Lstm { hidden: usize },
+}
+
+impl TryFrom<ArchRepr> for PolicyArch {
+    type Error = &'static str;
+    fn try_from(r: ArchRepr) -> Result<Self, Self::Error> {
+        match r {
+            ArchRepr::Linear => Ok(Self::Linear),
+            ArchRepr::Mlp { hidden } => Ok(Self::Mlp { hidden }),
+            ArchRepr::Rl2Lstm { hidden } => Ok(Self::Lstm { hidden }),
+            ArchRepr::Lstm { .. } => Err(LEGACY_LSTM),
+        }
+    }
+}
+
+impl From<PolicyArch> for ArchRepr {
+    fn from(a: PolicyArch) -> Self {
+        match a {
+            PolicyArch::Linear => Self::Linear,
+            PolicyArch::Mlp { hidden } => Self::Mlp { hidden },
+            PolicyArch::Lstm { hidden } => Self::Rl2Lstm { hidden },
+        }
+    }
 }
 
 /// A malformed policy description.
@@ -128,9 +175,34 @@ impl Policy {
         }
     }
 
-    /// Input length: observation plus task feature.
+    /// Input length: observation plus task feature, plus for the LSTM the
+    /// previous action, the previous reward and the done flag (`act_dim + 2`).
     pub fn input_dim(&self) -> usize {
-        self.obs_dim + self.feature_dim
+        self.obs_dim + self.feature_dim + self.feedback_offset().map_or(0, |_| self.act_dim + 2)
+    }
+
+    /// Where the RL² feedback starts in the input, for the recurrent policy
+    /// (`None` for feed-forward ones): `[k, k + act_dim)` the previous action
+    /// as the env executed it (clipped into its bounds), `k + act_dim` the
+    /// previous reward, `k + act_dim + 1` the done flag; all zero at the first
+    /// step of an episode (written by `rollout::run_episode`).
+    ///
+    /// The reward goes in raw: its level is what tells tasks apart (a goal
+    /// velocity, a direction), the per-step rewards of the envs we run are of
+    /// order 1 to 10, and a reward statistic would be one more piece of state
+    /// a saved policy must carry to be deployed as it was scored. The
+    /// observation alone is normalised (the ARS normaliser); the action is
+    /// bounded by the env's box and the flag is 0 or 1.
+    ///
+    /// The hidden state resets at every episode, so a trial is one episode and
+    /// the done flag (did the previous step end an episode?) is 0 wherever the
+    /// policy acts. Trials over several episodes (RL²'s) are not natural here:
+    /// every episode of a batch or an evaluation runs on its own seed, in
+    /// parallel, and MAPLE is scored on single episodes of unseen tasks, so the
+    /// LSTM must adapt within the episode it is scored on, as MAPLE does. The
+    /// flag stays in the layout so that trials would not change it.
+    pub fn feedback_offset(&self) -> Option<usize> {
+        self.is_recurrent().then_some(self.obs_dim + self.feature_dim)
     }
 
     /// Layer sizes `[input, hidden.., act]` of the feed-forward part.
@@ -252,16 +324,55 @@ mod tests {
     #[test]
     fn lstm_state_carries_through_an_episode() {
         let p = Policy::new(PolicyArch::Lstm { hidden: 4 }, 3, 0, 2);
+        // Observation 3, previous action 2, previous reward, done flag.
+        assert_eq!(p.input_dim(), 3 + 2 + 2);
+        assert_eq!(p.feedback_offset(), Some(3));
         let mut rng = Rng::seed_from_u64(1);
         let params = p.init_params(&mut rng);
+        let input = [1.0, 0.0, -1.0, 0.0, 0.0, 0.0, 0.0];
         let mut st = p.new_state();
         let (mut a1, mut a2) = ([0.0; 2], [0.0; 2]);
-        p.act(&params, &[1.0, 0.0, -1.0], &mut st, &mut a1);
-        p.act(&params, &[1.0, 0.0, -1.0], &mut st, &mut a2);
+        p.act(&params, &input, &mut st, &mut a1);
+        p.act(&params, &input, &mut st, &mut a2);
         assert_ne!(a1, a2, "same input, different state, different action");
         let mut fresh = p.new_state();
         let mut a3 = [0.0; 2];
-        p.act(&params, &[1.0, 0.0, -1.0], &mut fresh, &mut a3);
+        p.act(&params, &input, &mut fresh, &mut a3);
         assert_eq!(a1, a3);
+    }
+
+    #[test]
+    fn feed_forward_inputs_are_observation_and_feature_only() {
+        let p = Policy::new(PolicyArch::Mlp { hidden: vec![4] }, 3, 2, 2);
+        assert_eq!(p.input_dim(), 5);
+        assert_eq!(p.feedback_offset(), None);
+    }
+
+    #[test]
+    fn stored_archs_round_trip_and_the_observation_only_lstm_is_refused() {
+        for arch in [
+            PolicyArch::Linear,
+            PolicyArch::Mlp { hidden: vec![3, 2] },
+            PolicyArch::Lstm { hidden: 5 },
+        ] {
+            let j = serde_json::to_string(&arch).unwrap();
+            assert_eq!(serde_json::from_str::<PolicyArch>(&j).unwrap(), arch);
+        }
+        // The feed-forward forms are what earlier versions wrote.
+        assert_eq!(
+            serde_json::to_string(&PolicyArch::Linear).unwrap(),
+            r#""linear""#
+        );
+        assert_eq!(
+            serde_json::to_string(&PolicyArch::Mlp { hidden: vec![3] }).unwrap(),
+            r#"{"mlp":{"hidden":[3]}}"#
+        );
+        assert_eq!(
+            serde_json::to_string(&PolicyArch::Lstm { hidden: 5 }).unwrap(),
+            r#"{"rl2_lstm":{"hidden":5}}"#
+        );
+        let old = r#"{"arch":{"lstm":{"hidden":32}},"obs_dim":2,"feature_dim":0,"act_dim":2}"#;
+        let e = serde_json::from_str::<Policy>(old).unwrap_err().to_string();
+        assert!(e.contains("earlier maple") && e.contains("RL²"), "{e}");
     }
 }
