@@ -235,12 +235,7 @@ pub fn run_episode(
             // RL² feedback for the next step (layout in `Policy::feedback_offset`);
             // the done flag stays 0: an episode that ends is not continued.
             let (prev_action, rest) = input[k..].split_at_mut(act_dim);
-            for (((p, a), lo), hi) in prev_action
-                .iter_mut()
-                .zip(&action)
-                .zip(low)
-                .zip(high)
-            {
+            for (((p, a), lo), hi) in prev_action.iter_mut().zip(&action).zip(low).zip(high) {
                 // max/min rather than clamp: never panics on malformed bounds.
                 *p = a.max(*lo).min(*hi);
             }
@@ -380,7 +375,11 @@ mod tests {
         assert_eq!(d, 1 + 1 + 1 + 2);
         let rows: Vec<&[f64]> = ep.inputs.chunks(d).chain([&ep.final_input[..]]).collect();
         assert_eq!(rows.len(), 5);
-        assert_eq!(rows[0], &[0.0, 0.25, 0.0, 0.0, 0.0], "zeros at the first step");
+        assert_eq!(
+            rows[0],
+            &[0.0, 0.25, 0.0, 0.0, 0.0],
+            "zeros at the first step"
+        );
         for t in 1..5 {
             let a = ep.actions[t - 1];
             assert_eq!(rows[t][0], t as f64);

@@ -202,7 +202,8 @@ impl Policy {
     /// LSTM must adapt within the episode it is scored on, as MAPLE does. The
     /// flag stays in the layout so that trials would not change it.
     pub fn feedback_offset(&self) -> Option<usize> {
-        self.is_recurrent().then_some(self.obs_dim + self.feature_dim)
+        self.is_recurrent()
+            .then_some(self.obs_dim + self.feature_dim)
     }
 
     /// Layer sizes `[input, hidden.., act]` of the feed-forward part.

@@ -1,4 +1,5 @@
-//! maple-trpo: Trust Region Policy Optimization over maple-core's MLP policies.
+//! maple-trpo: Trust Region Policy Optimization over maple-core's policies
+//! (linear, tanh MLP, and the RL²-style LSTM by backpropagation through time).
 //!
 //! - J. Schulman, S. Levine, P. Moritz, M. I. Jordan, P. Abbeel, *Trust Region
 //!   Policy Optimization*, ICML 2015 (arXiv:1502.05477): the surrogate
@@ -17,7 +18,8 @@
 //!
 //! Speed: every pass over the batch is a few gemm calls per layer on row
 //! chunks of the batch (module `chunks`), run on the rayon pool, with buffers
-//! reused from pass to pass (module `net`).
+//! reused from pass to pass (module `net`). The LSTM's passes run episode by
+//! episode in parallel, step by step within one (module `recurrent`).
 //!
 //! Determinism: the chunks have a fixed number of rows and their partial sums
 //! are added in chunk order, so the linear algebra gives the same bits on any
@@ -38,17 +40,21 @@
 
 mod chunks;
 mod gaussian;
+mod mean_net;
 mod net;
+mod recurrent;
 
 use chunks::Chunks;
-use maple_core::policy::{Mlp, Policy};
+use maple_core::policy::{Lstm, Mlp, Policy, PolicyArch};
 use maple_core::rollout::Batch;
 use maple_core::search::{IterReport, Optimizer, Problem, SearchError, TrajectorySource};
 use maple_core::seed;
+use mean_net::MeanNet;
 use nalgebra::DMatrix;
 use net::Net;
 use rand::seq::SliceRandom;
 use rayon::prelude::*;
+use recurrent::{LstmNet, Sequences};
 use serde::{Deserialize, Serialize};
 use thiserror::Error;
 
@@ -362,8 +368,12 @@ impl Adam {
 struct TrpoState {
     /// Completed iterations (indexes the per-iteration child seeds).
     iteration: u64,
-    /// Layer sizes of the policy mean network.
+    /// Layer sizes of the policy mean network; for the LSTM `[input, act]`.
     policy_sizes: Vec<usize>,
+    /// Hidden units of an LSTM policy mean (absent for feed-forward policies,
+    /// whose states are written as before).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    lstm_hidden: Option<usize>,
     /// Policy-mean parameters (maple-core layout).
     #[serde(with = "bits")]
     params: Vec<f64>,
@@ -396,14 +406,19 @@ mod bits_opt {
 
 /// TRPO as an [`Optimizer`] (name `trpo`) over a problem's [`TrajectorySource`].
 ///
-/// The policy is the problem's feed-forward policy (linear or tanh MLP) as the
+/// The policy is the problem's policy (linear, tanh MLP or LSTM) as the
 /// Gaussian mean, with a state-independent log σ that TRPO optimises too (it
 /// is part of the natural-gradient step, and stays internal: [`Optimizer::solution`]
-/// returns the mean parameters only). The value network is TRPO's own.
+/// returns the mean parameters only). The value network is TRPO's own tanh MLP
+/// over the policy's per-step input; for the LSTM that input is the RL² row
+/// (observation, feature, previous action, reward, done flag), so the critic is
+/// not recurrent but sees the last transition. An LSTM mean is differentiated
+/// by backpropagation through time over each episode (module `recurrent`),
+/// its hidden state starting at zero in every episode as the policy's does.
 ///
 /// Failure modes: [`SearchError::MissingCapability`] for a problem without
-/// trajectories; [`SearchError::Config`] for a recurrent policy, a warm start
-/// of the wrong length, or a restored state for another policy shape.
+/// trajectories; [`SearchError::Config`] for a warm start of the wrong
+/// length; [`SearchError::State`] for a restored state for another policy shape.
 pub struct Trpo {
     config: TrpoConfig,
     seed: u64,
@@ -498,7 +513,7 @@ impl Trpo {
             .state
             .as_mut()
             .ok_or_else(|| SearchError::State("update before the policy was initialised".into()))?;
-        let pi = Net::new(&Mlp {
+        let pi_net = Net::new(&Mlp {
             sizes: st.policy_sizes.clone(),
         });
         let vf = Net::new(&Mlp {
@@ -517,15 +532,25 @@ impl Trpo {
             normalize(&mut adv, config.advantage_eps);
         }
 
-        // 3. Policy gradient of the surrogate L(θ) = mean(r_θ A) at θ_old (TRPO eq. 14).
-        let mut chunks = Chunks::split(&data.inputs, CHUNK_ROWS);
-        chunks.forward(&pi, &st.params);
-        let old_mu = chunks.output();
+        // 3. Policy gradient of the surrogate L(θ) = mean(r_θ A) at θ_old (TRPO eq. 14);
+        //    for the LSTM by backpropagation through each episode.
+        let mut pi = match st.lstm_hidden {
+            None => MeanNet::FeedForward {
+                net: &pi_net,
+                chunks: Chunks::split(&data.inputs, CHUNK_ROWS),
+            },
+            Some(hidden) => MeanNet::Recurrent(Sequences::split(
+                lstm_net(&st.policy_sizes, hidden),
+                &data.inputs,
+                &data.episodes,
+            )),
+        };
+        pi.forward(&st.params);
+        let old_mu = pi.output();
         let old_log_prob = gaussian::log_prob(&old_mu, &data.actions, &st.log_std);
         let g = policy_gradient(
-            &pi,
+            &mut pi,
             &st.params,
-            &mut chunks,
             &old_mu,
             &data.actions,
             &st.log_std,
@@ -533,7 +558,7 @@ impl Trpo {
         );
 
         // 4. Conjugate gradient: s ≈ (F + cI)⁻¹ g (Appendix C).
-        let mut fisher = Fisher::new(&pi, &st.params, &mut chunks, &st.log_std, config.cg_damping);
+        let mut fisher = Fisher::new(&mut pi, &st.params, &st.log_std, config.cg_damping);
         let s = conjugate_gradient(
             |v, out| fisher.apply_into(v, out),
             &g,
@@ -557,8 +582,7 @@ impl Trpo {
         let ls = line_search(
             config,
             LineSearchInputs {
-                net: &pi,
-                chunks: &mut chunks,
+                pi: &mut pi,
                 actions: &data.actions,
                 adv: &adv,
                 old_mu: &old_mu,
@@ -606,39 +630,70 @@ impl Trpo {
     /// On the first iteration: the policy-mean parameters (orthogonal init or the
     /// warm start), log σ and the value network. Checks a restored state fits `policy`.
     fn ensure_initialized(&mut self, policy: &Policy) -> Result<(), SearchError> {
-        let mlp = policy.mlp().ok_or(SearchError::Config {
-            optimizer: "trpo",
-            message: format!(
-                "needs a feed-forward policy (linear or mlp), got {}",
-                policy.arch.name()
-            ),
-        })?;
+        // The mean network's shape: layer sizes, and the LSTM's hidden units.
+        let (sizes, lstm_hidden) = match (&policy.arch, policy.mlp()) {
+            (PolicyArch::Lstm { hidden }, _) => {
+                (vec![policy.input_dim(), policy.act_dim], Some(*hidden))
+            }
+            (_, Some(mlp)) => (mlp.sizes, None),
+            (arch, None) => {
+                return Err(SearchError::Config {
+                    optimizer: "trpo",
+                    message: format!("cannot train a {} policy", arch.name()),
+                });
+            }
+        };
         if let Some(st) = &self.state {
-            if st.policy_sizes != mlp.sizes || st.log_std.len() != policy.act_dim {
+            if st.policy_sizes != sizes
+                || st.lstm_hidden != lstm_hidden
+                || st.log_std.len() != policy.act_dim
+            {
                 return Err(SearchError::State(format!(
-                    "restored TRPO state is for a policy of sizes {:?}, the problem's has {:?}",
-                    st.policy_sizes, mlp.sizes
+                    "restored TRPO state is for a policy of sizes {:?} (LSTM hidden {:?}), the problem's has {:?} (LSTM hidden {:?})",
+                    st.policy_sizes, st.lstm_hidden, sizes, lstm_hidden
                 )));
             }
             return Ok(());
         }
-        let pi = Net::new(&mlp);
+        let n_params = policy.n_params();
         let c = &self.config;
         let params = match &c.initial {
-            Some(p) if p.len() == pi.n_params() => p.clone(),
+            Some(p) if p.len() == n_params => p.clone(),
             Some(p) => {
                 return Err(SearchError::Config {
                     optimizer: "trpo",
                     message: format!(
                         "`initial` has {} parameters, the policy {}",
                         p.len(),
-                        pi.n_params()
+                        n_params
                     ),
                 });
             }
             None => {
                 let mut rng = seed::rng(self.seed, "trpo/policy-init", 0);
-                pi.orthogonal_init(c.hidden_gain, c.policy_head_gain, &mut rng)
+                match lstm_hidden {
+                    None => Net::new(&Mlp {
+                        sizes: sizes.clone(),
+                    })
+                    .orthogonal_init(
+                        c.hidden_gain,
+                        c.policy_head_gain,
+                        &mut rng,
+                    ),
+                    Some(h) => {
+                        // maple-core's LSTM init (Gaussian / √fan-in, forget bias 1),
+                        // the head orthogonal with the policy head's gain, as SB3's action head.
+                        let mut p = policy.init_params(&mut rng);
+                        let head = Net::new(&Mlp::new(h, &[], policy.act_dim)).orthogonal_init(
+                            c.hidden_gain,
+                            c.policy_head_gain,
+                            &mut rng,
+                        );
+                        let at = p.len() - head.len();
+                        p[at..].copy_from_slice(&head);
+                        p
+                    }
+                }
             }
         };
         let value_mlp = Mlp::new(policy.input_dim(), &c.value_hidden, 1);
@@ -647,7 +702,8 @@ impl Trpo {
         let value_params = vf.orthogonal_init(c.hidden_gain, c.value_head_gain, &mut rng);
         self.state = Some(TrpoState {
             iteration: 0,
-            policy_sizes: mlp.sizes,
+            policy_sizes: sizes,
+            lstm_hidden,
             params,
             log_std: vec![c.log_std_init; policy.act_dim],
             value_sizes: value_mlp.sizes,
@@ -747,20 +803,19 @@ fn normalize(adv: &mut [f64], eps: f64) {
 }
 
 /// `g = ∇_θ mean(A · log π_θ(a|s))` at θ_old, which equals the surrogate's
-/// gradient there (TRPO eq. 14); θ = (mean parameters, log σ). `chunks` hold
+/// gradient there (TRPO eq. 14); θ = (mean parameters, log σ). `pi` holds
 /// the forward pass at θ_old, whose output is `mu`.
 fn policy_gradient(
-    net: &Net,
+    pi: &mut MeanNet<'_>,
     params: &[f64],
-    chunks: &mut Chunks,
     mu: &DMatrix<f64>,
     actions: &DMatrix<f64>,
     log_std: &[f64],
     adv: &[f64],
 ) -> Vec<f64> {
     let (d_mu, d_ls) = gaussian::weighted_log_prob_grad(mu, actions, log_std, adv);
-    let mut g = vec![0.0; net.n_params()];
-    chunks.backward_sum(net, params, &d_mu, &mut g);
+    let mut g = vec![0.0; pi.n_params()];
+    pi.backward_sum(params, &d_mu, &mut g);
     g.extend(d_ls);
     g
 }
@@ -770,33 +825,26 @@ fn policy_gradient(
 /// mean KL at θ_old is the Fisher matrix
 /// `F = [ (1/n) Jᵀ diag(1/σ²) J , 0 ; 0 , 2I ]`, with `J` the Jacobian of the
 /// means over the batch (mean-parameter block) and `2I` the log-σ block.
-/// One forward-mode pass gives `J v`, one backward pass `Jᵀ(·)`, both per
-/// chunk of the batch (in parallel, summed in chunk order) on the chunks'
+/// One forward-mode pass gives `J v`, one backward pass `Jᵀ(·)`: per chunk of
+/// the batch for a feed-forward mean (in parallel, summed in chunk order),
+/// through time per episode for the LSTM (the same, by episode), on the
 /// forward pass at θ_old, into buffers reused by every product.
-struct Fisher<'a> {
-    net: &'a Net,
+struct Fisher<'a, 'n> {
+    pi: &'a mut MeanNet<'n>,
     params: &'a [f64],
-    chunks: &'a mut Chunks,
     /// `1 / (n σ_j²)` per action.
     scale: Vec<f64>,
     damping: f64,
 }
 
-impl<'a> Fisher<'a> {
-    /// The product at θ_old = (`params`, `log_std`); `chunks` hold the forward pass at θ_old.
-    fn new(
-        net: &'a Net,
-        params: &'a [f64],
-        chunks: &'a mut Chunks,
-        log_std: &[f64],
-        damping: f64,
-    ) -> Self {
-        let n = chunks.rows() as f64;
+impl<'a, 'n> Fisher<'a, 'n> {
+    /// The product at θ_old = (`params`, `log_std`); `pi` holds the forward pass at θ_old.
+    fn new(pi: &'a mut MeanNet<'n>, params: &'a [f64], log_std: &[f64], damping: f64) -> Self {
+        let n = pi.rows() as f64;
         let scale = log_std.iter().map(|ls| (-2.0 * ls).exp() / n).collect();
         Self {
-            net,
+            pi,
             params,
-            chunks,
             scale,
             damping,
         }
@@ -804,19 +852,10 @@ impl<'a> Fisher<'a> {
 
     /// `out = (F + cI) v`.
     fn apply_into(&mut self, v: &[f64], out: &mut [f64]) {
-        let (net, params, scale) = (self.net, self.params, &self.scale);
-        let (v_mu, v_ls) = v.split_at(net.n_params());
-        self.chunks.parts.par_iter_mut().for_each(|p| {
-            let n = p.rows();
-            net.jvp_into(params, &p.fwd, v_mu, &mut p.scratch);
-            for (mut col, s) in p.scratch.out_mut(net, n).column_iter_mut().zip(scale) {
-                col *= *s;
-            }
-            p.grad.resize(net.n_params(), 0.0);
-            net.backward_into(params, &p.fwd, &mut p.scratch, &mut p.grad);
-        });
-        let (out_mu, out_ls) = out.split_at_mut(net.n_params());
-        self.chunks.sum_grads(out_mu);
+        let n_mu = self.pi.n_params();
+        let (v_mu, v_ls) = v.split_at(n_mu);
+        let (out_mu, out_ls) = out.split_at_mut(n_mu);
+        self.pi.jt_scale_j(self.params, v_mu, &self.scale, out_mu);
         for (o, x) in out_ls.iter_mut().zip(v_ls) {
             *o = 2.0 * x;
         }
@@ -873,10 +912,9 @@ fn conjugate_gradient(
 }
 
 /// What the line search evaluates candidates on.
-struct LineSearchInputs<'a> {
-    net: &'a Net,
-    /// The batch's inputs; their forward buffers are overwritten by each candidate.
-    chunks: &'a mut Chunks,
+struct LineSearchInputs<'a, 'n> {
+    /// The policy mean over the batch; its forward buffers are overwritten by each candidate.
+    pi: &'a mut MeanNet<'n>,
     actions: &'a DMatrix<f64>,
     adv: &'a [f64],
     old_mu: &'a DMatrix<f64>,
@@ -889,7 +927,7 @@ struct LineSearchInputs<'a> {
 /// if none, keep θ_old. Updates `st.params` and `st.log_std` in place.
 fn line_search(
     config: &TrpoConfig,
-    x: LineSearchInputs<'_>,
+    x: LineSearchInputs<'_, '_>,
     st: &mut TrpoState,
     s: &[f64],
     beta: f64,
@@ -909,8 +947,8 @@ fn line_search(
             for ((p, o), d) in log_std.iter_mut().zip(&old_log_std).zip(&s[n_mu..]) {
                 *p = o + coef * d;
             }
-            x.chunks.forward(x.net, &params);
-            x.chunks.output_into(&mut mu);
+            x.pi.forward(&params);
+            x.pi.output_into(&mut mu);
             let lp = gaussian::log_prob(&mu, x.actions, &log_std);
             let surrogate = lp
                 .iter()
@@ -1029,6 +1067,11 @@ const CHUNK_ROWS: usize = 256;
 /// two chunks, one per core of a small machine (fixed for the same reason).
 const CRITIC_CHUNK_ROWS: usize = 64;
 
+/// The LSTM of sizes `[input, act]` with `hidden` units.
+fn lstm_net(sizes: &[usize], hidden: usize) -> LstmNet {
+    LstmNet::new(&Lstm::new(sizes[0], hidden, sizes[sizes.len() - 1]))
+}
+
 fn column(m: &DMatrix<f64>) -> Vec<f64> {
     m.column(0).iter().copied().collect()
 }
@@ -1081,17 +1124,20 @@ impl Optimizer for Trpo {
         let st: Option<TrpoState> =
             serde_json::from_value(state).map_err(|e| SearchError::State(e.to_string()))?;
         if let Some(s) = &st {
-            let (pi, vf) = (
-                Mlp {
+            let vf = Mlp {
+                sizes: s.value_sizes.clone(),
+            };
+            let pi_params = match s.lstm_hidden {
+                None => Mlp {
                     sizes: s.policy_sizes.clone(),
-                },
-                Mlp {
-                    sizes: s.value_sizes.clone(),
-                },
-            );
+                }
+                .n_params(),
+                Some(h) if s.policy_sizes.len() == 2 => lstm_net(&s.policy_sizes, h).n_params(),
+                Some(_) => usize::MAX,
+            };
             let ok = s.policy_sizes.len() >= 2
                 && s.value_sizes.len() >= 2
-                && pi.n_params() == s.params.len()
+                && pi_params == s.params.len()
                 && vf.n_params() == s.value_params.len()
                 && s.adam.m.len() == s.value_params.len()
                 && s.adam.v.len() == s.value_params.len()

@@ -99,10 +99,16 @@ impl Case {
         c.forward(&self.net, params);
         c
     }
+    fn mean_net(&self, params: &[f64]) -> MeanNet<'_> {
+        MeanNet::FeedForward {
+            net: &self.net,
+            chunks: self.chunks(params),
+        }
+    }
     fn fisher_apply(&self, v: &[f64], damping: f64) -> Vec<f64> {
         let (p, ls) = self.split(&self.theta);
-        let mut chunks = self.chunks(p);
-        Fisher::new(&self.net, p, &mut chunks, ls, damping).apply(v)
+        let mut pi = self.mean_net(p);
+        Fisher::new(&mut pi, p, ls, damping).apply(v)
     }
 }
 
@@ -113,10 +119,10 @@ fn log_likelihood_gradient_matches_finite_differences() {
     for (k, hidden) in ARCHS.iter().enumerate() {
         let c = case(hidden, k as u64);
         let (p, ls) = c.split(&c.theta);
-        let mut chunks = c.chunks(p);
-        let mu = chunks.output();
+        let mut pi = c.mean_net(p);
+        let mu = pi.output();
         assert_eq!(mu, c.net.forward(p, &c.x).output().clone());
-        let analytic = policy_gradient(&c.net, p, &mut chunks, &mu, &c.actions, ls, &c.w);
+        let analytic = policy_gradient(&mut pi, p, &mu, &c.actions, ls, &c.w);
         let fd = fd_grad(|t| c.weighted_log_lik(t), &c.theta, 1e-5);
         let e = rel_err(&analytic, &fd);
         eprintln!("log-lik grad {hidden:?}: rel err {e:.2e}");
@@ -245,6 +251,151 @@ fn fisher_vector_product_matches_explicit_jt_m_j() {
         eprintln!("FVP vs explicit JᵀMJ: rel err {e:.2e}");
         assert!(e < 1e-8, "{e}");
     }
+}
+
+/// A recurrent case: the LSTM mean over two episodes of 4 and 5 steps (the
+/// state resets between them), θ = (LSTM parameters, log σ).
+struct LstmCase {
+    net: LstmNet,
+    theta: Vec<f64>,
+    x: DMatrix<f64>,
+    episodes: Vec<(usize, usize)>,
+    actions: DMatrix<f64>,
+    w: Vec<f64>,
+    act_dim: usize,
+}
+
+fn lstm_case(seed_: u64) -> LstmCase {
+    let (in_dim, hidden, act_dim, n) = (4, 3, 2, 9);
+    let net = LstmNet::new(&Lstm::new(in_dim, hidden, act_dim));
+    let mut rng = seed::rng(seed_, "lstm-grad-case", 0);
+    let mut theta = normals(net.n_params(), 0.5, &mut rng);
+    theta.extend(normals(act_dim, 0.3, &mut rng));
+    LstmCase {
+        net,
+        theta,
+        x: DMatrix::from_vec(n, in_dim, normals(n * in_dim, 1.0, &mut rng)),
+        episodes: vec![(0, 4), (4, 9)],
+        actions: DMatrix::from_vec(n, act_dim, normals(n * act_dim, 1.0, &mut rng)),
+        w: normals(n, 1.0, &mut rng),
+        act_dim,
+    }
+}
+
+impl LstmCase {
+    fn split<'t>(&self, theta: &'t [f64]) -> (&'t [f64], &'t [f64]) {
+        theta.split_at(theta.len() - self.act_dim)
+    }
+    /// The mean net with its forward pass at `params`.
+    fn mean_net(&self, params: &[f64]) -> MeanNet<'static> {
+        let mut pi = MeanNet::Recurrent(Sequences::split(self.net, &self.x, &self.episodes));
+        pi.forward(params);
+        pi
+    }
+    fn mu(&self, params: &[f64]) -> DMatrix<f64> {
+        self.mean_net(params).output()
+    }
+    fn weighted_log_lik(&self, theta: &[f64]) -> f64 {
+        let (p, ls) = self.split(theta);
+        let lp = gaussian::log_prob(&self.mu(p), &self.actions, ls);
+        dot(&lp, &self.w) / self.w.len() as f64
+    }
+    fn kl_to(&self, theta: &[f64], old: &[f64]) -> f64 {
+        let (p, ls) = self.split(theta);
+        let (po, lso) = self.split(old);
+        gaussian::mean_kl(&self.mu(p), ls, &self.mu(po), lso)
+    }
+    fn kl_grad(&self, theta: &[f64], old: &[f64]) -> Vec<f64> {
+        let (p, ls) = self.split(theta);
+        let (po, lso) = self.split(old);
+        let mut pi = self.mean_net(p);
+        let (d_mu, d_ls) = gaussian::mean_kl_grad(&pi.output(), ls, &self.mu(po), lso);
+        let mut g = vec![0.0; self.net.n_params()];
+        pi.backward_sum(p, &d_mu, &mut g);
+        g.extend(d_ls);
+        g
+    }
+}
+
+#[test]
+fn lstm_log_likelihood_gradient_by_bptt_matches_finite_differences() {
+    for k in 0..3 {
+        let c = lstm_case(50 + k);
+        let (p, ls) = c.split(&c.theta);
+        let mut pi = c.mean_net(p);
+        let mu = pi.output();
+        let analytic = policy_gradient(&mut pi, p, &mu, &c.actions, ls, &c.w);
+        let fd = fd_grad(|t| c.weighted_log_lik(t), &c.theta, 1e-5);
+        let e = rel_err(&analytic, &fd);
+        eprintln!("LSTM log-lik grad (BPTT): rel err {e:.2e}");
+        assert!(e < 1e-8, "{e}");
+        // The recurrent weights matter: their gradient is not zero.
+        let cols = 4 + 3;
+        let recurrent = (0..12).flat_map(|r| r * cols + 4..(r + 1) * cols);
+        assert!(recurrent.map(|i| analytic[i].abs()).sum::<f64>() > 1e-3);
+    }
+}
+
+#[test]
+fn lstm_kl_gradient_by_bptt_matches_finite_differences() {
+    let c = lstm_case(60);
+    let mut rng = seed::rng(9, "lstm-kl-old", 0);
+    let old: Vec<f64> = c
+        .theta
+        .iter()
+        .map(|t| t + 0.2 * Distribution::<f64>::sample(&StandardNormal, &mut rng))
+        .collect();
+    let analytic = c.kl_grad(&c.theta, &old);
+    let fd = fd_grad(|t| c.kl_to(t, &old), &c.theta, 1e-5);
+    let e = rel_err(&analytic, &fd);
+    eprintln!("LSTM KL grad (BPTT): rel err {e:.2e}");
+    assert!(e < 1e-8, "{e}");
+}
+
+#[test]
+fn lstm_fisher_vector_product_matches_finite_differences_of_the_kl_gradient() {
+    for k in 0..3 {
+        let c = lstm_case(70 + k);
+        let (p, ls) = c.split(&c.theta);
+        let mut rng = seed::rng(10, "lstm-fvp", k);
+        let v = normals(c.theta.len(), 1.0, &mut rng);
+        let mut pi = c.mean_net(p);
+        let fv = Fisher::new(&mut pi, p, ls, 0.0).apply(&v);
+        let h = 1e-5;
+        let shift =
+            |s: f64| -> Vec<f64> { c.theta.iter().zip(&v).map(|(t, d)| t + s * d).collect() };
+        let gp = c.kl_grad(&shift(h), &c.theta);
+        let gm = c.kl_grad(&shift(-h), &c.theta);
+        let fd: Vec<f64> = gp
+            .iter()
+            .zip(&gm)
+            .map(|(a, b)| (a - b) / (2.0 * h))
+            .collect();
+        let e = rel_err(&fv, &fd);
+        eprintln!("LSTM FVP vs FD of ∇KL: rel err {e:.2e}");
+        assert!(e < 1e-7, "{e}");
+    }
+}
+
+#[test]
+fn lstm_jvp_through_time_matches_finite_differences_and_is_adjoint_to_bptt() {
+    let c = lstm_case(80);
+    let (p, _) = c.split(&c.theta);
+    let mut rng = seed::rng(11, "lstm-jvp", 0);
+    let v = normals(p.len(), 1.0, &mut rng);
+    let h = 1e-6;
+    let shift = |s: f64| -> Vec<f64> { p.iter().zip(&v).map(|(a, b)| a + s * b).collect() };
+    let fd = (c.mu(&shift(h)) - c.mu(&shift(-h))) / (2.0 * h);
+    let MeanNet::Recurrent(mut seqs) = c.mean_net(p) else {
+        unreachable!("an LSTM case")
+    };
+    let jv = seqs.jvp(p, &v);
+    assert!((&fd - &jv).amax() < 1e-8 * (1.0 + jv.amax()), "jvp");
+    let d = DMatrix::from_vec(9, 2, normals(18, 1.0, &mut rng));
+    let mut g = vec![0.0; p.len()];
+    seqs.backward_sum(p, &d, &mut g);
+    let (lhs, rhs) = (d.dot(&jv), dot(&g, &v));
+    assert!((lhs - rhs).abs() < 1e-10 * (1.0 + lhs.abs()));
 }
 
 #[test]

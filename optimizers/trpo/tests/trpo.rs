@@ -308,7 +308,7 @@ fn warm_start_uses_the_given_parameters() {
 }
 
 #[test]
-fn refuses_problems_without_trajectories_and_recurrent_policies() {
+fn refuses_problems_without_trajectories() {
     struct BlackBoxOnly;
     impl Problem for BlackBoxOnly {
         fn counts(&self) -> maple_core::search::Counts {
@@ -323,13 +323,105 @@ fn refuses_problems_without_trajectories_and_recurrent_policies() {
             ..
         })
     ));
-    let mut p = problem(PolicyArch::Lstm { hidden: 4 }, 0);
-    assert!(matches!(trpo.init(&mut p), Err(SearchError::Config { .. })));
+    let mut p = problem(mlp16(), 0);
     assert!(
         trpo.next_iter(&mut p).is_err(),
         "an iteration before init is refused"
     );
     assert!(trpo.solution().is_none());
+}
+
+/// The LSTM baseline's shape: both tasks, no task feature, so the goal can
+/// only be told from the rewards the policy sees.
+fn lstm_problem(seed_: u64) -> PolicyProblem {
+    let factory = Arc::new(PointFactory::new(1, 1, 20));
+    let tasks = [-0.4, 0.4]
+        .iter()
+        .map(|&g| Task {
+            params: vec![g],
+            feature: vec![],
+        })
+        .collect();
+    let policy = Policy::new(PolicyArch::Lstm { hidden: 8 }, 1, 0, 1);
+    let initial = vec![0.0; policy.n_params()];
+    PolicyProblem::new(
+        Arc::new(TaskSet::new(factory, tasks)),
+        policy,
+        initial,
+        PolicyProblemConfig::default(),
+        seed_,
+    )
+}
+
+fn run_lstm(iterations: u64, seed_: u64) -> (SearchResult, Trpo) {
+    let mut p = lstm_problem(seed_);
+    let mut trpo = Trpo::new(config(), seed_).unwrap();
+    let r = Executor::new(Budget::iterations(iterations))
+        .optimize(&mut trpo, &mut p)
+        .unwrap();
+    (r, trpo)
+}
+
+#[test]
+fn lstm_policy_learns_by_backpropagation_through_time() {
+    let (r, _) = run_lstm(12, 1);
+    let returns: Vec<f64> = (0..r.history.len())
+        .map(|i| metric(&r, i, "charts/mean_return"))
+        .collect();
+    let first = returns[..3].iter().sum::<f64>() / 3.0;
+    let last = returns[returns.len() - 3..].iter().sum::<f64>() / 3.0;
+    eprintln!("lstm: batch mean return {first:.2} → {last:.2}; {returns:.1?}");
+    assert!(last > first + 4.0, "{first} → {last}");
+    let accepted: f64 = (0..r.history.len())
+        .map(|i| metric(&r, i, "losses/line_search_success"))
+        .sum();
+    assert!(
+        accepted >= 9.0,
+        "the line search accepts most steps: {accepted}"
+    );
+    for i in 0..r.history.len() {
+        assert!(metric(&r, i, "losses/kl") < 0.01);
+    }
+}
+
+#[test]
+fn lstm_runs_are_identical_with_one_and_two_threads_and_resume_exactly() {
+    let go = |n| {
+        rayon::ThreadPoolBuilder::new()
+            .num_threads(n)
+            .build()
+            .unwrap()
+            .install(|| fingerprint(&run_lstm(4, 3).0))
+    };
+    assert_eq!(go(1), go(2));
+
+    let (full, full_trpo) = run_lstm(4, 6);
+    let mut p = lstm_problem(6);
+    let mut trpo = Trpo::new(config(), 6).unwrap();
+    let first = Executor::new(Budget::iterations(2))
+        .optimize(&mut trpo, &mut p)
+        .unwrap();
+    let text = serde_json::to_string(&trpo.save_state().unwrap()).unwrap();
+    assert!(text.contains("lstm_hidden"));
+    let problem_state = p.state().clone();
+    let mut p = lstm_problem(6);
+    p.restore(problem_state);
+    let mut trpo = Trpo::new(config(), 6).unwrap();
+    trpo.load_state(serde_json::from_str(&text).unwrap())
+        .unwrap();
+    let rest = Executor::new(Budget::iterations(4))
+        .resume(first.history)
+        .optimize(&mut trpo, &mut p)
+        .unwrap();
+    assert_eq!(fingerprint(&rest), fingerprint(&full));
+    assert_eq!(trpo.save_state().unwrap(), full_trpo.save_state().unwrap());
+    // A feed-forward problem refuses the LSTM's state.
+    let mut other = problem(mlp16(), 6);
+    let mut trpo = Trpo::new(config(), 6).unwrap();
+    trpo.load_state(serde_json::from_str(&text).unwrap())
+        .unwrap();
+    let e = trpo.next_iter(&mut other).unwrap_err().to_string();
+    assert!(e.contains("LSTM hidden"), "{e}");
 }
 
 /// A source that hands out one fixed synthetic batch: times the update alone.
