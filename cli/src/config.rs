@@ -317,12 +317,6 @@ impl RunConfig {
         let method = Method::from(self.method);
         let backend = self.optimizer.select(&self.cmaes, &self.racos, &self.trpo);
         backend.check()?;
-        if self.optimizer.uses_gradients() && method == Method::Lstm {
-            bail!(
-                "the lstm baseline cannot be trained with {} (it needs backpropagation through time, which maple-trpo does not implement); use --optimizer cmaes or racos",
-                self.optimizer
-            );
-        }
         if self.checkpoint_secs.is_nan() || self.checkpoint_secs < 0.0 {
             bail!("checkpoint_secs must be a number >= 0");
         }

@@ -120,7 +120,7 @@ fn bench_compare_writes_its_files_scores_every_cell_on_the_same_tasks_and_reruns
     let table: Value = serde_json::from_str(&stdout).expect("--json prints the table");
     assert!(stderr.contains("[1/12]"), "progress on stderr: {stderr}");
 
-    // The table: one row per method × optimizer; lstm with trpo is refused with a note.
+    // The table: one row per method × optimizer, lstm with trpo included (BPTT).
     let rows = table["rows"].as_array().unwrap();
     assert_eq!(rows.len(), 6);
     let row = |m: &str, o: &str| {
@@ -128,13 +128,12 @@ fn bench_compare_writes_its_files_scores_every_cell_on_the_same_tasks_and_reruns
             .find(|r| r["method"] == m && r["optimizer"] == o)
             .unwrap_or_else(|| panic!("no row {m}/{o}"))
     };
-    let refused = row("lstm", "trpo");
-    assert_eq!(refused["seeds"], 0);
-    assert!(
-        refused["note"].as_str().unwrap().contains("lstm"),
-        "{refused}"
-    );
-    for (m, o) in [("maple-r", "cmaes"), ("lstm", "cmaes"), ("single", "trpo")] {
+    for (m, o) in [
+        ("maple-r", "cmaes"),
+        ("lstm", "cmaes"),
+        ("lstm", "trpo"),
+        ("single", "trpo"),
+    ] {
         let r = row(m, o);
         assert_eq!(r["seeds"], 2, "{r}");
         assert_eq!(r["note"], "");
@@ -178,10 +177,6 @@ fn bench_compare_writes_its_files_scores_every_cell_on_the_same_tasks_and_reruns
                     .iter()
                     .filter(|r| r[opt] == o && r[method] == m && r[seed] == s)
                     .collect();
-                if (m, o) == ("lstm", "trpo") {
-                    assert!(mine.is_empty(), "a refused cell has no rows");
-                    continue;
-                }
                 let count = |c: &str| mine.iter().filter(|r| r[column] == c).count();
                 assert!(count("current_return") >= 1, "{m}/{o}/{s}");
                 assert_eq!(count("train_return"), 1, "{m}/{o}/{s}");
@@ -203,7 +198,7 @@ fn bench_compare_writes_its_files_scores_every_cell_on_the_same_tasks_and_reruns
         .collect();
     assert_eq!(expected.len(), 3);
     let scored = scored_tasks(&out);
-    assert_eq!(scored.len(), 10, "12 cells, 2 refused: {scored:?}");
+    assert_eq!(scored.len(), 12, "12 cells, none refused: {scored:?}");
     for (name, t) in &scored {
         assert_eq!(*t, serde_json::json!(expected), "{name}");
     }
@@ -220,7 +215,7 @@ fn bench_compare_writes_its_files_scores_every_cell_on_the_same_tasks_and_reruns
     let before = top_files(&out);
     let (stdout2, stderr2) = maple_ok(&args);
     assert_eq!(stdout2, stdout);
-    assert_eq!(stderr2.matches("finished earlier").count(), 10, "{stderr2}");
+    assert_eq!(stderr2.matches("finished earlier").count(), 12, "{stderr2}");
     assert!(!stderr2.contains(": training"), "{stderr2}");
     assert_eq!(top_files(&out), before);
 

@@ -374,3 +374,42 @@ fn a_failing_env_ends_training_with_its_reason_and_keeps_the_checkpoint() {
         assert_eq!(out.status.code(), Some(1), "{env}: {stderr}");
     }
 }
+
+/// FNV-1a 64 as hex (the artifact header's checksum).
+fn fnv1a_hex(bytes: &[u8]) -> String {
+    let mut h: u64 = 0xcbf2_9ce4_8422_2325;
+    for b in bytes {
+        h ^= u64::from(*b);
+        h = h.wrapping_mul(0x0100_0000_01b3);
+    }
+    format!("{h:016x}")
+}
+
+#[test]
+fn lstm_trains_with_trpo_reuses_and_an_observation_only_lstm_artifact_is_refused() {
+    let tmp = temp_dir();
+    let dir = tmp.path().join("lstm-trpo");
+    let s = train_sized(&dir, "4", "3", &["--method", "lstm", "--optimizer", "trpo"]);
+    assert_eq!(s["train_returns"].as_array().unwrap().len(), 4);
+    let r = reuse(&dir, "0");
+    assert_eq!(r["returns"].as_array().unwrap().len(), 20);
+    assert!(r["mean_return"].as_f64().unwrap().is_finite());
+
+    // The same file as an earlier maple wrote it (arch tag `lstm`, valid header):
+    // refused with the reason, never misread.
+    let art = dir.join("meta_policy.json");
+    let text = std::fs::read_to_string(&art).unwrap();
+    let payload = text.split_once('\n').unwrap().1;
+    assert!(payload.contains("\"rl2_lstm\""));
+    let old = payload.replace("\"rl2_lstm\"", "\"lstm\"");
+    let header = format!(
+        "{{\"format\":\"maple-meta-policy\",\"version\":1,\"payload_bytes\":{},\"checksum\":\"{}\"}}",
+        old.len(),
+        fnv1a_hex(old.as_bytes())
+    );
+    std::fs::write(&art, format!("{header}\n{old}")).unwrap();
+    let (out, _, stderr) = run(maple(&["reuse", "--run", dir.to_str().unwrap()]));
+    assert!(!out.status.success());
+    assert!(stderr.contains("earlier maple"), "{stderr}");
+    assert!(!stderr.contains("panicked"), "{stderr}");
+}
