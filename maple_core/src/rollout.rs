@@ -380,13 +380,13 @@ mod tests {
             &[0.0, 0.25, 0.0, 0.0, 0.0],
             "zeros at the first step"
         );
-        for t in 1..5 {
+        for (t, row) in rows.iter().enumerate().skip(1) {
             let a = ep.actions[t - 1];
-            assert_eq!(rows[t][0], t as f64);
-            assert_eq!(rows[t][1], 0.25, "the feature");
-            assert_eq!(rows[t][2], a.clamp(-0.5, 0.5), "the executed action");
-            assert_eq!(rows[t][3], 10.0 * t as f64, "the raw reward");
-            assert_eq!(rows[t][4], 0.0, "done flag");
+            assert_eq!(row[0], t as f64);
+            assert_eq!(row[1], 0.25, "the feature");
+            assert_eq!(row[2], a.clamp(-0.5, 0.5), "the executed action");
+            assert_eq!(row[3], 10.0 * t as f64, "the raw reward");
+            assert_eq!(row[4], 0.0, "done flag");
         }
         assert!(
             ep.actions.iter().any(|a| a.abs() > 0.5),

@@ -367,13 +367,13 @@ impl Seq {
             let dmu = &d[t * a..(t + 1) * a];
             let ht = &self.h[t * h..(t + 1) * h];
             // Head: dW_out += dμ hᵀ, db_out += dμ, dh += W_outᵀ dμ.
-            for k in 0..a {
-                g.b_out[k] += dmu[k];
+            for (k, &dmu_k) in dmu.iter().enumerate() {
+                g.b_out[k] += dmu_k;
                 let row = &p.w_out[k * h..(k + 1) * h];
                 let grow = &mut g.w_out[k * h..(k + 1) * h];
                 for j in 0..h {
-                    grow[j] += dmu[k] * ht[j];
-                    self.r_dh[j] += row[j] * dmu[k];
+                    grow[j] += dmu_k * ht[j];
+                    self.r_dh[j] += row[j] * dmu_k;
                 }
             }
             let gates = &self.gates[t * 4 * h..(t + 1) * 4 * h];
@@ -394,8 +394,7 @@ impl Seq {
             self.r_dh.fill(0.0);
             let x = &self.x[t * n_in..(t + 1) * n_in];
             let h_prev = (t > 0).then(|| &self.h[(t - 1) * h..t * h]);
-            for r in 0..4 * h {
-                let dzr = dz[r];
+            for (r, &dzr) in dz.iter().enumerate() {
                 g.b[r] += dzr;
                 let grow = &mut g.w[r * cols..(r + 1) * cols];
                 for (gw, xi) in grow[..n_in].iter_mut().zip(x) {

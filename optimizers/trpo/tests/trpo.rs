@@ -460,6 +460,55 @@ fn process_cpu_seconds() -> f64 {
     (tick(11) + tick(12)) / 100.0
 }
 
+/// The LSTM update alone on HalfCheetah-v5's shape: 4 episodes of 1,000 steps
+/// (a default batch over 2 tasks), RL² input 17 + 6 + 2, 32 hidden units, 6 actions.
+/// `cargo test --release -p maple-trpo bench_update_lstm -- --ignored --nocapture`
+#[test]
+#[ignore = "timing; run in release"]
+fn bench_update_lstm_32_halfcheetah_shape_4000_steps() {
+    let (obs, act) = (17, 6);
+    let policy = Policy::new(PolicyArch::Lstm { hidden: 32 }, obs, 0, act);
+    let d = policy.input_dim();
+    let mut rng = seed::rng(9, "bench-lstm", 0);
+    let mut normal =
+        || -> f64 { rand_distr::Distribution::sample(&rand_distr::StandardNormal, &mut rng) };
+    let episodes = (0..4)
+        .map(|_| Episode {
+            task: 0,
+            inputs: (0..1000 * d).map(|_| normal()).collect(),
+            actions: (0..1000 * act).map(|_| normal()).collect(),
+            rewards: (0..1000).map(|_| normal()).collect(),
+            terminated: false,
+            final_input: (0..d).map(|_| normal()).collect(),
+        })
+        .collect();
+    let mut source = Synthetic {
+        policy: policy.clone(),
+        batch: Batch {
+            input_dim: d,
+            act_dim: act,
+            episodes,
+        },
+    };
+    let mut trpo = Trpo::new(TrpoConfig::default(), 9).unwrap();
+    trpo.initialize(&policy).unwrap();
+    trpo.step(&mut source).unwrap(); // warm-up
+    let n = 5;
+    let (t, cpu) = (std::time::Instant::now(), process_cpu_seconds());
+    for _ in 0..n {
+        trpo.step(&mut source).unwrap();
+    }
+    let per = t.elapsed().as_secs_f64() / n as f64;
+    let per_cpu = (process_cpu_seconds() - cpu) / n as f64;
+    eprintln!(
+        "TRPO update, LSTM 32 (input {d}, 6 actions), 4 × 1000 steps (+ value {d}→64→64→1, 15 CG, 10 critic epochs): \
+         {:.0} ms/iteration wall, {:.0} ms CPU (all threads, {} rayon threads)",
+        per * 1e3,
+        per_cpu * 1e3,
+        rayon::current_num_threads(),
+    );
+}
+
 /// `cargo test --release -p maple-trpo -- --ignored --nocapture`
 #[test]
 #[ignore = "timing; run in release"]
