@@ -17,6 +17,7 @@ mod plots;
 mod plugins;
 mod progress;
 mod reuse;
+mod scaffold;
 mod run_folder;
 mod train;
 
@@ -80,6 +81,9 @@ enum Command {
     /// The paper's experiments (Q1, Q3) over optimizers and seeds, resumable.
     #[command(subcommand)]
     Experiment(experiment::ExperimentCommand),
+    /// Start an env plugin project (`maple plugin new NAME --lang c|rust`).
+    #[command(subcommand)]
+    Plugin(scaffold::PluginCommand),
 }
 
 fn main() -> ExitCode {
@@ -98,6 +102,7 @@ fn main() -> ExitCode {
         Some(Command::Reuse(a)) => reuse::run(a),
         Some(Command::Bench(c)) => bench::run(c),
         Some(Command::Experiment(c)) => experiment::run(c),
+        Some(Command::Plugin(c)) => scaffold::run(c),
     };
     match result {
         Ok(code) => code,

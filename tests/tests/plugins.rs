@@ -71,6 +71,14 @@ fn list_json_describes_each_env() {
         serde_json::json!(["distance", "ctrl"])
     );
     assert_eq!(pg["plugin_name"], "maple-env-toy");
+    // ABI 1.1: state, layout, units, declared options.
+    assert_eq!(pg["abi"], "1.1");
+    assert_eq!(pg["info"]["state_dim"], 2);
+    assert_eq!(pg["info"]["obs_layout"][1]["name"], "y");
+    assert_eq!(pg["info"]["task_param_units"], serde_json::json!(["rad"]));
+    assert_eq!(pg["info"]["options_format"], "key_value");
+    assert_eq!(pg["info"]["options"][0]["key"], "work");
+    assert_eq!(pg["info"]["options"][0]["type"], "int");
     assert!(
         pg["plugin_path"]
             .as_str()
@@ -118,7 +126,11 @@ fn check_json_is_a_report() {
     assert_eq!(report["env_id"], "Pendulum-v0");
     let checks = report["checks"].as_array().expect("checks");
     assert!(checks.len() >= 10);
-    assert!(checks.iter().all(|c| c["passed"] == true));
+    // The toy envs implement all of ABI 1.1: every check is exercised and passes.
+    assert!(
+        checks.iter().all(|c| c["status"] == "pass"),
+        "{checks:#?}"
+    );
 }
 
 #[test]
@@ -133,7 +145,7 @@ fn the_c_plugin_loads_and_passes_by_flag_and_by_search_path() {
     let (out, stdout, stderr) = run(maple(&["envs", "list", "--plugin", p(&lib)]));
     assert!(out.status.success(), "{stderr}");
     assert!(
-        stdout.contains("CPointMass-v0") && stdout.contains("goal_x [-1, 1] 1"),
+        stdout.contains("CPointMass-v0") && stdout.contains("goal_x [-1, 1] 1 m"),
         "{stdout}"
     );
     assert!(
@@ -326,4 +338,79 @@ fn the_bad_rust_plugin_loads_but_its_envs_fail_their_checks_without_crashing() {
         "same_seed_same_trajectory",
         "observation[0] = NaN at step 2",
     );
+}
+
+#[test]
+fn list_shows_units_state_and_options_and_one_env_in_detail() {
+    let (out, stdout, stderr) = run(maple(&["envs", "list"]));
+    assert!(out.status.success(), "{stderr}");
+    assert!(stdout.contains("goal_angle [0, 6.2832] 0 rad"), "{stdout}");
+    assert!(stdout.contains("length [0.5, 1.5] 1 m; mass [0.5, 1.5] 1 kg"), "{stdout}");
+    for col in ["STATE", "OPTIONS", "ABI"] {
+        assert!(stdout.contains(col), "{stdout}");
+    }
+    let (out, stdout, stderr) = run(maple(&["envs", "list", "Pendulum-v0"]));
+    assert!(out.status.success(), "{stderr}");
+    for needle in [
+        "[0..1)  cos_theta",
+        "[2..3)  theta_dot",
+        "mass  [0.5, 1.5] default 1  unit kg",
+        "state        2 values (get_state/set_state)",
+        "work  integer in [0, 1000000000]",
+    ] {
+        assert!(stdout.contains(needle), "`{needle}` missing:\n{stdout}");
+    }
+    let (out, _, stderr) = run(maple(&["envs", "list", "Nope-v0"]));
+    assert_clean_failure(&out, &stderr);
+    assert!(stderr.contains("unknown env `Nope-v0`"), "{stderr}");
+}
+
+#[test]
+fn check_takes_options_and_a_task_and_reports_skips() {
+    let dir = temp_dir();
+    let lib = compile_c_plugin(
+        "env_plugins/examples/c_point_mass/point_mass.c",
+        dir.path(),
+        "libmaple_env_c_point_mass.so",
+        &[],
+    );
+    let (out, stdout, stderr) = run(maple(&[
+        "envs", "check", "CPointMass-v0", "--plugin", p(&lib),
+        "--options", "damping=1.5", "--task", "goal_y=-0.5",
+    ]));
+    assert!(out.status.success(), "{stdout}\n{stderr}");
+    assert!(!stdout.contains("SKIP"), "the C example exercises every check:\n{stdout}");
+    assert!(stdout.contains("PASS set_state_then_step"), "{stdout}");
+    assert!(stdout.contains("created and reset") && stdout.contains("all 18 checks passed"), "{stdout}");
+    // Bad options and tasks are refused before any check runs, naming the problem.
+    for (args, needle) in [
+        (vec!["--options", "damping=9"], "option damping=\"9\": expected real in [0, 5]"),
+        (vec!["--options", "speed=1"], "unknown option `speed`"),
+        (vec!["--task", "goal_z=1"], "has no task parameter `goal_z` (it has: goal_x, goal_y)"),
+        (vec!["--task", "goal_x=3"], "`goal_x` = 3 is outside [-1, 1]"),
+    ] {
+        let mut all = vec!["envs", "check", "CPointMass-v0", "--plugin", p(&lib)];
+        all.extend(args);
+        let (out, _, stderr) = run(maple(&all));
+        assert_clean_failure(&out, &stderr);
+        assert!(stderr.contains(needle), "`{needle}` missing:\n{stderr}");
+    }
+
+    // A 1.0 plugin: loads, passes, and what it cannot declare is SKIP, not PASS.
+    let old = dir.path().join("pm10.so");
+    let st = std::process::Command::new(std::env::var("CC").unwrap_or_else(|_| "cc".into()))
+        .args(["-shared", "-fPIC", "-I"])
+        .arg(maple_tests::repo_root().join("env_plugins/fixtures/abi_1_0"))
+        .arg(maple_tests::repo_root().join("env_plugins/fixtures/abi_1_0/point_mass_1_0.c"))
+        .arg("-o")
+        .arg(&old)
+        .arg("-lm")
+        .status()
+        .expect("run cc");
+    assert!(st.success());
+    let (out, stdout, stderr) = run(maple(&["envs", "check", "CPointMass10-v0", "--plugin", p(&old)]));
+    assert!(out.status.success(), "{stdout}\n{stderr}");
+    assert!(stdout.contains("SKIP state_round_trip"), "{stdout}");
+    assert!(stdout.contains("13 checks passed, 5 skipped"), "{stdout}");
+    assert!(!stdout.contains("not exercised"), "{stdout}");
 }

@@ -1,5 +1,5 @@
 /*
- * maple_env.h: the environment plugin ABI of maple, version 1.0.
+ * maple_env.h: the environment plugin ABI of maple, version 1.1.
  *
  * This header is the whole contract between maple (the host) and an
  * environment plugin (a shared library written in C, C++, Rust, Zig, ...).
@@ -31,6 +31,30 @@
  * After an error from reset()/step(), last_error() copies a message into a
  * host buffer. create() writes its message directly into `err`.
  * No exception, panic or longjmp may cross this boundary.
+ *
+ * The rules of an episode. The host (maple) enforces its half, so a plugin
+ * never sees a call that breaks them; a plugin should still refuse such a
+ * call with MAPLE_ERR_INVALID_ARGUMENT, because other hosts may not check.
+ *   - reset() starts an episode; step() is called only between a reset() and
+ *     the end of that episode. The host refuses to step before the first
+ *     reset, after a step that reported terminated or truncated, and after
+ *     an error, until the next reset.
+ *   - The host counts steps and truncates: the step that reaches
+ *     max_episode_steps is reported truncated whatever the plugin says. A
+ *     plugin need not count; it may set MAPLE_STEP_TRUNCATED for a reason of
+ *     its own (then the episode ends there too).
+ *   - step() receives exactly act_dim finite action values inside
+ *     [act_low, act_high]: the host refuses a buffer of another length and a
+ *     NaN value, and clips every other value into the bounds.
+ *   - Every string the host passes (options) is NUL-terminated UTF-8 without
+ *     an interior NUL (the host refuses options containing one). Every string
+ *     the plugin writes into a host buffer (err, last_error) must end in a NUL
+ *     within the buffer's length; the host forces a NUL into the buffer's last
+ *     byte anyway, so a plugin that forgets it gets its message cut, not a
+ *     read past the buffer.
+ *   - get_state()/set_state() (ABI 1.1) are called only between a reset and
+ *     the next reset, with exactly state_dim finite values; see below.
+ *   - After MAPLE_ERR_INTERNAL the host calls only destroy() on the instance.
  */
 #ifndef MAPLE_ENV_H
 #define MAPLE_ENV_H
@@ -43,7 +67,7 @@ extern "C" {
 #endif
 
 #define MAPLE_ENV_ABI_MAJOR 1u
-#define MAPLE_ENV_ABI_MINOR 0u
+#define MAPLE_ENV_ABI_MINOR 1u
 
 /* The one symbol a plugin exports: `const MapleEnvPlugin *maple_env_entry(void)`. */
 #define MAPLE_ENV_ENTRY_SYMBOL "maple_env_entry"
@@ -87,6 +111,63 @@ typedef struct MapleEnvDesc {
     const char *const *reward_terms; /* n_reward_terms names (NULL if 0) */
 } MapleEnvDesc;
 
+/* ---- ABI 1.1: optional declarations, read only from a 1.1 table ---- */
+
+/* Types of a declared option (MapleOptionDecl.type). */
+#define MAPLE_OPTION_REAL 1u   /* a finite decimal number in [low, high] */
+#define MAPLE_OPTION_INT 2u    /* an integer (decimal digits, optional '-') in [low, high] */
+#define MAPLE_OPTION_BOOL 3u   /* `true` or `false` */
+#define MAPLE_OPTION_STRING 4u /* non-empty, none of ',' '=' or whitespace */
+
+/* How an env reads its `options` string (MapleEnvInfo.options_format). */
+/* Takes no options: the host refuses any before calling create(). */
+#define MAPLE_OPTIONS_NONE 0u
+/* The plugin's own format, unknown to the host (ABI 1.0 behaviour; e.g. the
+ * MuJoCo plugin's JSON task-distribution definition). The host passes the
+ * string through unchanged and may let it redefine the task parameters. */
+#define MAPLE_OPTIONS_OPAQUE 1u
+/* Plain `key=value` pairs, every key declared in MapleEnvInfo.options. The
+ * host parses and validates them (unknown or repeated key, type, bounds)
+ * before create() and passes them in one canonical form a C plugin can read
+ * with strchr/strtod: pairs joined by ',' with no whitespace, each
+ * `key=value`, in the order the user gave them, e.g. "gain=2.5,noisy=true".
+ * Users may write spaces after commas; the host removes them. Keys not given
+ * keep the plugin's defaults. The task parameters stay the declared ones. */
+#define MAPLE_OPTIONS_KEY_VALUE 2u
+
+/* A named slice of the observation: obs[start .. start + len). */
+typedef struct MapleObsRange {
+    const char *name;  /* UTF-8, unique within the env, e.g. "qvel" or "x" */
+    uint32_t start;    /* first element */
+    uint32_t len;      /* >= 1; ranges lie within obs_dim and do not overlap */
+} MapleObsRange;
+
+/* One option key an env takes (MAPLE_OPTIONS_KEY_VALUE). */
+typedef struct MapleOptionDecl {
+    const char *key;          /* [A-Za-z0-9_.-]+, unique within the env */
+    const char *description;  /* one line, UTF-8 (may be "") */
+    uint32_t type;            /* MAPLE_OPTION_* */
+    uint32_t reserved;        /* 0 */
+    double low;               /* REAL/INT: inclusive bounds, finite, low <= high */
+    double high;              /* ignored for BOOL/STRING */
+} MapleOptionDecl;
+
+/* What ABI 1.1 adds to an env: envs[i] is described by env_info[i]. */
+typedef struct MapleEnvInfo {
+    uint32_t struct_size;      /* sizeof(MapleEnvInfo); must equal env_info_size */
+    /* Length of the get_state/set_state vector; 0: no state access for this env. */
+    uint32_t state_dim;
+    uint32_t n_obs_ranges;     /* length of obs_ranges, may be 0 */
+    uint32_t options_format;   /* MAPLE_OPTIONS_* */
+    uint32_t n_options;        /* length of options (KEY_VALUE only; else 0) */
+    uint32_t reserved;         /* 0 */
+    const MapleObsRange *obs_ranges;      /* n_obs_ranges entries (NULL if 0) */
+    /* NULL, or n_task_params unit names parallel to envs[i].task_params: each
+     * NULL or "" (no unit) or a short unit such as "deg", "rad", "kg", "m". */
+    const char *const *task_param_units;
+    const MapleOptionDecl *options;       /* n_options entries (NULL if 0) */
+} MapleEnvInfo;
+
 /* An env instance, opaque to the host. */
 typedef struct MapleEnv MapleEnv;
 
@@ -104,11 +185,14 @@ typedef struct MapleEnvPlugin {
 
     /*
      * Create an instance of envs[env_index] for the given task parameters.
-     * `options` is NULL or a NUL-terminated UTF-8 string whose meaning the
-     * plugin defines (e.g. a JSON task-distribution override); a plugin that
-     * takes none must refuse a non-NULL value. With NULL options there are
-     * exactly envs[env_index].n_task_params values, in the declared order;
-     * with options, the options define how many and what they mean. On success writes *out and returns MAPLE_OK.
+     * `options` is NULL or a NUL-terminated UTF-8 string read as
+     * env_info[env_index].options_format says (a 1.0 plugin: OPAQUE, its
+     * meaning the plugin's, e.g. a JSON task-distribution override); a plugin
+     * that takes none must refuse a non-NULL value, and a KEY_VALUE plugin
+     * must refuse an undeclared key. There are exactly
+     * envs[env_index].n_task_params values, in the declared order, except
+     * with OPAQUE options, which may define how many and what they mean.
+     * On success writes *out and returns MAPLE_OK.
      * On failure writes a NUL-terminated message of at most err_len bytes
      * into err and returns an error code. Thread-safe.
      */
@@ -139,6 +223,41 @@ typedef struct MapleEnvPlugin {
      * to len bytes, into buf. Returns the full message length (without NUL).
      */
     size_t (*last_error)(const MapleEnv *env, char *buf, size_t len);
+
+    /*
+     * ---- ABI 1.1: appended fields. A 1.0 table ends above (its table_size
+     * is the offset of env_info_size) and a 1.1 host reads none of these
+     * from it; a 1.0 host reads only the prefix of a 1.1 table. A table
+     * with abi_minor >= 1 must have table_size >= sizeof(MapleEnvPlugin)
+     * of 1.1. ----
+     */
+    uint32_t env_info_size;      /* sizeof(MapleEnvInfo) */
+    uint32_t obs_range_size;     /* sizeof(MapleObsRange) */
+    uint32_t option_decl_size;   /* sizeof(MapleOptionDecl) */
+    uint32_t reserved;           /* 0 */
+    /* NULL (no 1.1 information for any env) or n_envs entries parallel to envs. */
+    const MapleEnvInfo *env_info;
+
+    /*
+     * Optional (both NULL, or both set; required when some env has
+     * state_dim > 0). The state is a flat vector of state_dim doubles that
+     * determines the rest of the episode given the actions; for the MuJoCo
+     * envs it is qpos then qvel, as Gymnasium's set_state takes them.
+     *
+     * get_state writes the current state into state (len == state_dim).
+     * set_state puts the instance into the given state and writes the
+     * observation of that state into obs (obs_dim values); the episode goes
+     * on from there: the host keeps its step count (Gymnasium's TimeLimit is
+     * not reset either) and an episode that had ended runs again. Promise:
+     * reset(seed), get_state, then on any instance reset(any seed),
+     * set_state(that state) and the same actions give the same
+     * observations and rewards, bit for bit, as the first instance.
+     * The host calls them only after a reset (never after an error), with
+     * len == state_dim and finite values; a plugin refuses a state it
+     * cannot take (out of its domain) with MAPLE_ERR_INVALID_ARGUMENT.
+     */
+    int32_t (*get_state)(const MapleEnv *env, double *state, uint32_t len);
+    int32_t (*set_state)(MapleEnv *env, const double *state, uint32_t len, double *obs);
 } MapleEnvPlugin;
 
 /* The entry symbol. Must be cheap and return the same static table every call. */

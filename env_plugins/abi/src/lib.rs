@@ -19,8 +19,9 @@ pub use rng::SplitMix64;
 
 /// ABI major version: the host refuses a plugin whose major differs.
 pub const ABI_MAJOR: u32 = 1;
-/// ABI minor version: bumped when fields are appended.
-pub const ABI_MINOR: u32 = 0;
+/// ABI minor version: bumped when fields are appended (1.1 added the `env_info`
+/// declarations and `get_state`/`set_state`).
+pub const ABI_MINOR: u32 = 1;
 /// Name of the one exported symbol, `const MapleEnvPlugin *maple_env_entry(void)`.
 pub const ENTRY_SYMBOL: &str = "maple_env_entry";
 
@@ -37,6 +38,22 @@ pub const MAPLE_ERR_INTERNAL: i32 = 3;
 pub const MAPLE_STEP_TERMINATED: u32 = 1;
 /// `flags` bit: the episode was cut by a time limit.
 pub const MAPLE_STEP_TRUNCATED: u32 = 2;
+
+/// Option type: a finite number in `[low, high]`.
+pub const MAPLE_OPTION_REAL: u32 = 1;
+/// Option type: an integer in `[low, high]`.
+pub const MAPLE_OPTION_INT: u32 = 2;
+/// Option type: `true` or `false`.
+pub const MAPLE_OPTION_BOOL: u32 = 3;
+/// Option type: a non-empty word without `,`, `=` or whitespace.
+pub const MAPLE_OPTION_STRING: u32 = 4;
+
+/// Options format: the env takes no options (the host refuses any).
+pub const MAPLE_OPTIONS_NONE: u32 = 0;
+/// Options format: the plugin's own (ABI 1.0 behaviour), passed through unchanged.
+pub const MAPLE_OPTIONS_OPAQUE: u32 = 1;
+/// Options format: declared `key=value` pairs, validated and normalised by the host.
+pub const MAPLE_OPTIONS_KEY_VALUE: u32 = 2;
 
 /// One task parameter (`MapleTaskParam`).
 #[repr(C)]
@@ -66,6 +83,42 @@ pub struct MapleEnvDesc {
     pub reward_terms: *const *const c_char,
 }
 
+/// A named slice of the observation (`MapleObsRange`, ABI 1.1).
+#[repr(C)]
+#[derive(Debug, Clone, Copy)]
+pub struct MapleObsRange {
+    pub name: *const c_char,
+    pub start: u32,
+    pub len: u32,
+}
+
+/// One declared option key (`MapleOptionDecl`, ABI 1.1).
+#[repr(C)]
+#[derive(Debug, Clone, Copy)]
+pub struct MapleOptionDecl {
+    pub key: *const c_char,
+    pub description: *const c_char,
+    pub r#type: u32,
+    pub reserved: u32,
+    pub low: f64,
+    pub high: f64,
+}
+
+/// What ABI 1.1 adds to an env (`MapleEnvInfo`), parallel to `envs`.
+#[repr(C)]
+#[derive(Debug, Clone, Copy)]
+pub struct MapleEnvInfo {
+    pub struct_size: u32,
+    pub state_dim: u32,
+    pub n_obs_ranges: u32,
+    pub options_format: u32,
+    pub n_options: u32,
+    pub reserved: u32,
+    pub obs_ranges: *const MapleObsRange,
+    pub task_param_units: *const *const c_char,
+    pub options: *const MapleOptionDecl,
+}
+
 /// An env instance, opaque to the host (`MapleEnv`).
 #[repr(C)]
 pub struct MapleEnv {
@@ -91,6 +144,10 @@ pub type StepFn =
 pub type DestroyFn = unsafe extern "C" fn(*mut MapleEnv);
 /// `last_error(env, buf, len) -> full length`.
 pub type LastErrorFn = unsafe extern "C" fn(*const MapleEnv, *mut c_char, usize) -> usize;
+/// `get_state(env, state, len)` (ABI 1.1).
+pub type GetStateFn = unsafe extern "C" fn(*const MapleEnv, *mut f64, u32) -> i32;
+/// `set_state(env, state, len, obs)` (ABI 1.1).
+pub type SetStateFn = unsafe extern "C" fn(*mut MapleEnv, *const f64, u32, *mut f64) -> i32;
 /// `maple_env_entry()`.
 pub type EntryFn = unsafe extern "C" fn() -> *const MapleEnvPlugin;
 
@@ -112,7 +169,18 @@ pub struct MapleEnvPlugin {
     pub step: Option<StepFn>,
     pub destroy: Option<DestroyFn>,
     pub last_error: Option<LastErrorFn>,
+    // ABI 1.1 (appended; absent from a 1.0 table, see [`TABLE_SIZE_1_0`]).
+    pub env_info_size: u32,
+    pub obs_range_size: u32,
+    pub option_decl_size: u32,
+    pub reserved: u32,
+    pub env_info: *const MapleEnvInfo,
+    pub get_state: Option<GetStateFn>,
+    pub set_state: Option<SetStateFn>,
 }
+
+/// `table_size` of an ABI 1.0 table: the 1.1 fields start here.
+pub const TABLE_SIZE_1_0: usize = std::mem::offset_of!(MapleEnvPlugin, env_info_size);
 
 // SAFETY: the table and everything it points to are immutable statics of the
 // plugin that live as long as the library stays loaded (the host never unloads).
@@ -122,6 +190,12 @@ unsafe impl Sync for MapleEnvDesc {}
 unsafe impl Send for MapleEnvDesc {}
 unsafe impl Sync for MapleTaskParam {}
 unsafe impl Send for MapleTaskParam {}
+unsafe impl Sync for MapleEnvInfo {}
+unsafe impl Send for MapleEnvInfo {}
+unsafe impl Sync for MapleObsRange {}
+unsafe impl Send for MapleObsRange {}
+unsafe impl Sync for MapleOptionDecl {}
+unsafe impl Send for MapleOptionDecl {}
 
 /// The path of the C header, for tests and build scripts.
 pub fn header_path() -> &'static str {

@@ -33,6 +33,21 @@ int main(void) {
     OFF(MapleEnvPlugin, n_envs); OFF(MapleEnvPlugin, name); OFF(MapleEnvPlugin, version);
     OFF(MapleEnvPlugin, envs); OFF(MapleEnvPlugin, create); OFF(MapleEnvPlugin, reset);
     OFF(MapleEnvPlugin, step); OFF(MapleEnvPlugin, destroy); OFF(MapleEnvPlugin, last_error);
+    OFF(MapleEnvPlugin, env_info_size); OFF(MapleEnvPlugin, obs_range_size);
+    OFF(MapleEnvPlugin, option_decl_size); OFF(MapleEnvPlugin, reserved);
+    OFF(MapleEnvPlugin, env_info); OFF(MapleEnvPlugin, get_state); OFF(MapleEnvPlugin, set_state);
+    SIZE(MapleObsRange);
+    OFF(MapleObsRange, name); OFF(MapleObsRange, start); OFF(MapleObsRange, len);
+    SIZE(MapleOptionDecl);
+    OFF(MapleOptionDecl, key); OFF(MapleOptionDecl, description); OFF(MapleOptionDecl, type);
+    OFF(MapleOptionDecl, reserved); OFF(MapleOptionDecl, low); OFF(MapleOptionDecl, high);
+    SIZE(MapleEnvInfo);
+    OFF(MapleEnvInfo, struct_size); OFF(MapleEnvInfo, state_dim); OFF(MapleEnvInfo, n_obs_ranges);
+    OFF(MapleEnvInfo, options_format); OFF(MapleEnvInfo, n_options); OFF(MapleEnvInfo, reserved);
+    OFF(MapleEnvInfo, obs_ranges); OFF(MapleEnvInfo, task_param_units); OFF(MapleEnvInfo, options);
+    CONST(MAPLE_OPTION_REAL); CONST(MAPLE_OPTION_INT); CONST(MAPLE_OPTION_BOOL);
+    CONST(MAPLE_OPTION_STRING); CONST(MAPLE_OPTIONS_NONE); CONST(MAPLE_OPTIONS_OPAQUE);
+    CONST(MAPLE_OPTIONS_KEY_VALUE);
     CONST(MAPLE_ENV_ABI_MAJOR); CONST(MAPLE_ENV_ABI_MINOR);
     CONST(MAPLE_OK); CONST(MAPLE_ERR_INVALID_ARGUMENT); CONST(MAPLE_ERR_SIMULATION);
     CONST(MAPLE_ERR_INTERNAL); CONST(MAPLE_STEP_TERMINATED); CONST(MAPLE_STEP_TRUNCATED);
@@ -97,8 +112,16 @@ fn rust_layout_matches_the_c_header() {
         MapleEnvDesc { struct_size, obs_dim, act_dim, n_task_params, n_reward_terms,
             max_episode_steps, id, description, act_low, act_high, task_params, reward_terms }
         MapleEnvPlugin { abi_major, abi_minor, table_size, env_desc_size, task_param_size,
-            n_envs, name, version, envs, create, reset, step, destroy, last_error }
+            n_envs, name, version, envs, create, reset, step, destroy, last_error,
+            env_info_size, obs_range_size, option_decl_size, reserved, env_info, get_state,
+            set_state }
+        MapleObsRange { name, start, len }
+        MapleOptionDecl { key, description, reserved, low, high }
+        MapleEnvInfo { struct_size, state_dim, n_obs_ranges, options_format, n_options, reserved,
+            obs_ranges, task_param_units, options }
     };
+    // `type` is a Rust keyword: its offset is checked by hand.
+    rust.insert("MapleOptionDecl.type".into(), offset_of!(MapleOptionDecl, r#type) as i64);
     for (k, v) in [
         ("MAPLE_ENV_ABI_MAJOR", ABI_MAJOR as i64),
         ("MAPLE_ENV_ABI_MINOR", ABI_MINOR as i64),
@@ -112,6 +135,13 @@ fn rust_layout_matches_the_c_header() {
         ("MAPLE_STEP_TERMINATED", MAPLE_STEP_TERMINATED as i64),
         ("MAPLE_STEP_TRUNCATED", MAPLE_STEP_TRUNCATED as i64),
         ("MAPLE_ENV_ENTRY_SYMBOL.len", ENTRY_SYMBOL.len() as i64),
+        ("MAPLE_OPTION_REAL", MAPLE_OPTION_REAL as i64),
+        ("MAPLE_OPTION_INT", MAPLE_OPTION_INT as i64),
+        ("MAPLE_OPTION_BOOL", MAPLE_OPTION_BOOL as i64),
+        ("MAPLE_OPTION_STRING", MAPLE_OPTION_STRING as i64),
+        ("MAPLE_OPTIONS_NONE", MAPLE_OPTIONS_NONE as i64),
+        ("MAPLE_OPTIONS_OPAQUE", MAPLE_OPTIONS_OPAQUE as i64),
+        ("MAPLE_OPTIONS_KEY_VALUE", MAPLE_OPTIONS_KEY_VALUE as i64),
     ] {
         rust.insert(k.to_string(), v);
     }

@@ -5,10 +5,17 @@
 //! Checks, in order: `spec`, `create_default`, `create_low`, `create_high`,
 //! `bad_task_params_refused`, `reset`, `step`, `same_seed_same_trajectory`,
 //! `other_seed_differs`, `truncation_at_limit`, `action_bounds_clipped`,
-//! `nan_action_refused`. A panic inside a check is a failed check, not a crash.
+//! `nan_action_refused`, then the ABI 1.1 calls: `obs_layout`,
+//! `task_param_units`, `options_declared`, `unknown_option_refused`,
+//! `state_round_trip`, `set_state_then_step`. A panic inside a check is a
+//! failed check, not a crash; a check that cannot be exercised on this env
+//! (no state access, an episode that never reaches its limit, ...) is
+//! [`Status::Skip`] with the reason, never a pass.
 
+use crate::{HostEnv, HostFactory, OptionKind, OptionsFormat};
 use maple_core::env::{Env, EnvError, EnvFactory, EnvSpec};
 use serde::Serialize;
+use std::ffi::CString;
 use std::panic::{AssertUnwindSafe, catch_unwind};
 
 /// Settings of [`check_env`].
@@ -19,6 +26,9 @@ pub struct CheckConfig {
     /// Longest episode the checker steps through (protects against huge
     /// step limits). Default 100,000.
     pub max_steps: u32,
+    /// The task of the episode checks (`--task`); `None`: the declared defaults.
+    /// Its length must be what `create` takes.
+    pub task: Option<Vec<f64>>,
 }
 
 impl Default for CheckConfig {
@@ -26,6 +36,30 @@ impl Default for CheckConfig {
         Self {
             seed: 0,
             max_steps: 100_000,
+            task: None,
+        }
+    }
+}
+
+/// The outcome of one check.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Status {
+    /// Exercised and kept.
+    Pass,
+    /// Exercised and broken.
+    Fail,
+    /// Could not be exercised on this env (the detail says why): neither kept nor broken.
+    Skip,
+}
+
+impl Status {
+    /// `PASS`, `FAIL`, `SKIP`, as `maple envs check` prints it.
+    pub fn label(self) -> &'static str {
+        match self {
+            Self::Pass => "PASS",
+            Self::Fail => "FAIL",
+            Self::Skip => "SKIP",
         }
     }
 }
@@ -34,8 +68,8 @@ impl Default for CheckConfig {
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct CheckResult {
     pub name: &'static str,
-    pub passed: bool,
-    /// What was verified, or why it failed.
+    pub status: Status,
+    /// What was verified, why it failed, or why it was skipped.
     pub detail: String,
 }
 
@@ -47,27 +81,43 @@ pub struct CheckReport {
 }
 
 impl CheckReport {
-    /// True when every check passed.
+    /// True when no check failed (skipped ones neither pass nor fail).
     pub fn passed(&self) -> bool {
-        self.checks.iter().all(|c| c.passed)
+        self.failures().next().is_none()
     }
     /// The failed checks.
     pub fn failures(&self) -> impl Iterator<Item = &CheckResult> {
-        self.checks.iter().filter(|c| !c.passed)
+        self.checks.iter().filter(|c| c.status == Status::Fail)
+    }
+    /// The skipped checks.
+    pub fn skipped(&self) -> impl Iterator<Item = &CheckResult> {
+        self.checks.iter().filter(|c| c.status == Status::Skip)
     }
 }
 
-type Outcome = Result<String, String>;
+/// What one check found: `Ok(Pass(detail))`, `Ok(Skip(reason))` or `Err(failure)`.
+enum Found {
+    Pass(String),
+    Skip(String),
+}
+type Outcome = Result<Found, String>;
+
+fn pass(detail: impl Into<String>) -> Outcome {
+    Ok(Found::Pass(detail.into()))
+}
+fn skip(reason: impl Into<String>) -> Outcome {
+    Ok(Found::Skip(reason.into()))
+}
 
 /// Runs every check on `factory` (see the module docs for the list).
-pub fn check_env(factory: &dyn EnvFactory, config: &CheckConfig) -> CheckReport {
+pub fn check_env(factory: &HostFactory, config: &CheckConfig) -> CheckReport {
     let spec = factory.spec().clone();
     let c = Checker {
         factory,
         spec: &spec,
         config,
     };
-    let checks: [(&'static str, &dyn Fn() -> Outcome); 12] = [
+    let checks: [(&'static str, &dyn Fn() -> Outcome); 18] = [
         ("spec", &|| c.spec()),
         ("create_default", &|| {
             c.create_at("default", defaults(&spec))
@@ -86,19 +136,26 @@ pub fn check_env(factory: &dyn EnvFactory, config: &CheckConfig) -> CheckReport 
         ("truncation_at_limit", &|| c.truncation()),
         ("action_bounds_clipped", &|| c.action_bounds()),
         ("nan_action_refused", &|| c.nan_action()),
+        ("obs_layout", &|| c.obs_layout()),
+        ("task_param_units", &|| c.units()),
+        ("options_declared", &|| c.options_declared()),
+        ("unknown_option_refused", &|| c.unknown_option()),
+        ("state_round_trip", &|| c.state_round_trip()),
+        ("set_state_then_step", &|| c.set_state_then_step()),
     ];
     let checks = checks
         .into_iter()
         .map(|(name, f)| {
             let outcome = catch_unwind(AssertUnwindSafe(f))
                 .unwrap_or_else(|p| Err(format!("the check panicked: {}", panic_text(&p))));
-            let (passed, detail) = match outcome {
-                Ok(d) => (true, d),
-                Err(d) => (false, d),
+            let (status, detail) = match outcome {
+                Ok(Found::Pass(d)) => (Status::Pass, d),
+                Ok(Found::Skip(d)) => (Status::Skip, d),
+                Err(d) => (Status::Fail, d),
             };
             CheckResult {
                 name,
-                passed,
+                status,
                 detail,
             }
         })
@@ -116,6 +173,10 @@ fn panic_text(p: &Box<dyn std::any::Any + Send>) -> String {
         .unwrap_or_else(|| "(no message)".into())
 }
 
+fn bits(xs: &[f64]) -> Vec<u64> {
+    xs.iter().map(|v| v.to_bits()).collect()
+}
+
 fn defaults(spec: &EnvSpec) -> Vec<f64> {
     spec.task_params.iter().map(|p| p.default_value).collect()
 }
@@ -131,16 +192,34 @@ struct Trajectory {
 }
 
 struct Checker<'a> {
-    factory: &'a dyn EnvFactory,
+    factory: &'a HostFactory,
     spec: &'a EnvSpec,
     config: &'a CheckConfig,
 }
 
 impl Checker<'_> {
+    /// The task of the episode checks: `--task`, else the declared defaults.
+    fn task(&self) -> Vec<f64> {
+        self.config.task.clone().unwrap_or_else(|| defaults(self.spec))
+    }
+
     fn make(&self) -> Result<Box<dyn Env>, String> {
+        Ok(Box::new(self.make_host()?))
+    }
+
+    fn make_host(&self) -> Result<HostEnv, String> {
+        let task = self.task();
         self.factory
-            .make(&defaults(self.spec))
-            .map_err(|e| format!("creating with default task parameters failed: {e}"))
+            .make_host_env(&task)
+            .map_err(|e| format!("creating with task parameters {task:?} failed: {e}"))
+    }
+
+    /// Why the declared task parameters cannot be checked, if they cannot:
+    /// opaque options redefine the vector `create` takes.
+    fn params_not_declared(&self) -> Option<String> {
+        (!self.factory.spec_is_exact()).then(|| {
+            "the options define the task parameters, so their declared bounds do not apply".into()
+        })
     }
 
     /// Runs one episode from `seed`, at most `limit` steps, with `action(t, buf)`.
@@ -241,7 +320,7 @@ impl Checker<'_> {
             problems.push("max_episode_steps is 0".into());
         }
         if problems.is_empty() {
-            Ok(format!(
+            pass(format!(
                 "obs {} / act {} / {} task params / {} reward terms / {} steps",
                 s.obs_dim,
                 s.act_dim,
@@ -255,6 +334,12 @@ impl Checker<'_> {
     }
 
     fn create_at(&self, which: &str, task: Vec<f64>) -> Outcome {
+        if let Some(why) = self.params_not_declared() {
+            return skip(why);
+        }
+        if task.is_empty() && which != "default" {
+            return skip("the env has no task parameters");
+        }
         let mut env = self
             .factory
             .make(&task)
@@ -262,10 +347,13 @@ impl Checker<'_> {
         let mut obs = vec![f64::NAN; self.spec.obs_dim];
         env.reset(self.config.seed, &mut obs)
             .map_err(|e| format!("reset with {which} task parameters {task:?}: {e}"))?;
-        Ok(format!("created and reset with {task:?}"))
+        pass(format!("created and reset with {task:?}"))
     }
 
     fn bad_task_params(&self) -> Outcome {
+        if let Some(why) = self.params_not_declared() {
+            return skip(why);
+        }
         let d = defaults(self.spec);
         let mut cases: Vec<(String, Vec<f64>)> = Vec::new();
         let mut longer = d.clone();
@@ -298,7 +386,7 @@ impl Checker<'_> {
                 }
             }
         }
-        Ok(format!(
+        pass(format!(
             "{} bad task parameter vectors refused",
             cases.len()
         ))
@@ -325,7 +413,7 @@ impl Checker<'_> {
                 "reset with the same seed gave {obs:?}, then {again:?}"
             ));
         }
-        Ok(format!("{} finite values, repeatable", obs.len()))
+        pass(format!("{} finite values, repeatable", obs.len()))
     }
 
     fn step(&self) -> Outcome {
@@ -358,7 +446,7 @@ impl Checker<'_> {
             env.step(&mid, &mut obs, &mut [])
                 .map_err(|e| format!("step 1 without reward terms: {e}"))?;
         }
-        Ok(format!("reward {} with terms {terms:?}", st.reward))
+        pass(format!("reward {} with terms {terms:?}", st.reward))
     }
 
     fn same_seed(&self) -> Outcome {
@@ -377,7 +465,7 @@ impl Checker<'_> {
         if a != c {
             return Err(format!("episodes from seed {seed} on two instances differ"));
         }
-        Ok(format!(
+        pass(format!(
             "{} steps bit-identical, on one and on two instances",
             a.steps
         ))
@@ -395,14 +483,14 @@ impl Checker<'_> {
                 "seeds {s1} and {s2} gave identical episodes: reset ignores its seed"
             ));
         }
-        Ok(format!("seeds {s1} and {s2} differ"))
+        pass(format!("seeds {s1} and {s2} differ"))
     }
 
     fn truncation(&self) -> Outcome {
         let max = self.spec.max_episode_steps;
         if max > self.config.max_steps {
-            return Ok(format!(
-                "not exercised: the limit {max} exceeds {} steps",
+            return skip(format!(
+                "the limit {max} exceeds the checker's {} steps",
                 self.config.max_steps
             ));
         }
@@ -425,12 +513,12 @@ impl Checker<'_> {
                 ));
             }
             if t.truncated {
-                return Ok(format!("truncated exactly at step {max}"));
+                return pass(format!("truncated exactly at step {max}"));
             }
             early.push(t.steps);
         }
-        Ok(format!(
-            "not exercised: episodes terminated before the limit {max} (at steps {early:?})"
+        skip(format!(
+            "3 episodes terminated before the limit {max} (at steps {early:?})"
         ))
     }
 
@@ -478,7 +566,7 @@ impl Checker<'_> {
                 ));
             }
         }
-        Ok(format!(
+        pass(format!(
             "{steps} steps at the bounds equal the same steps beyond them (clipped)"
         ))
     }
@@ -491,7 +579,237 @@ impl Checker<'_> {
         let act = vec![f64::NAN; self.spec.act_dim];
         match env.step(&act, &mut obs, &mut []) {
             Ok(_) => Err("a NaN action was accepted".into()),
-            Err(_) => Ok("refused".into()),
+            Err(_) => pass("refused"),
         }
+    }
+
+    fn obs_layout(&self) -> Outcome {
+        let layout = &self.factory.info().obs_layout;
+        if layout.is_empty() {
+            return skip("the env declares no observation layout");
+        }
+        // Ranges were checked at load time (inside obs_dim, no overlap).
+        let named: usize = layout.iter().map(|r| r.len).sum();
+        let names: Vec<&str> = layout.iter().map(|r| r.name.as_str()).collect();
+        pass(format!(
+            "{} ranges name {named} of {} elements: {}",
+            layout.len(),
+            self.spec.obs_dim,
+            names.join(", ")
+        ))
+    }
+
+    fn units(&self) -> Outcome {
+        if let Some(why) = self.params_not_declared() {
+            return skip(why);
+        }
+        let units = &self.factory.info().task_param_units;
+        if self.spec.task_params.is_empty() {
+            return skip("the env has no task parameters");
+        }
+        if units.iter().all(Option::is_none) {
+            return skip("the env declares no unit for its task parameters");
+        }
+        let shown: Vec<String> = self
+            .spec
+            .task_params
+            .iter()
+            .zip(units)
+            .map(|(p, u)| format!("{} {}", p.name, u.as_deref().unwrap_or("(none)")))
+            .collect();
+        pass(shown.join(", "))
+    }
+
+    /// Every declared option at its bounds (both values of a bool) is accepted
+    /// by the plugin, and the host refuses a value outside them.
+    fn options_declared(&self) -> Outcome {
+        let info = self.factory.info();
+        match info.options_format {
+            OptionsFormat::None => return skip("the env takes no options"),
+            OptionsFormat::Opaque => {
+                return match self.factory.options() {
+                    Some(_) => {
+                        self.make_host()?;
+                        pass("the given (plugin-defined) options were accepted")
+                    }
+                    None => skip(
+                        "the options are plugin-defined (opaque); pass --options to exercise them",
+                    ),
+                };
+            }
+            OptionsFormat::KeyValue => {}
+        }
+        if info.options.is_empty() {
+            return skip("the env declares no option keys");
+        }
+        let task = self.task();
+        let mut tried = 0;
+        for o in &info.options {
+            let (good, bad): (Vec<String>, Vec<String>) = match o.kind {
+                OptionKind::Real { low, high } => (
+                    vec![low.to_string(), high.to_string()],
+                    vec![(high + (high - low).abs().max(1.0)).to_string()],
+                ),
+                OptionKind::Int { low, high } => (
+                    vec![low.to_string(), high.to_string()],
+                    vec![high.saturating_add(1).to_string()],
+                ),
+                OptionKind::Bool => (vec!["true".into(), "false".into()], vec!["maybe".into()]),
+                OptionKind::String => (Vec::new(), vec!["two words".into()]),
+            };
+            for v in good {
+                let opt = format!("{}={v}", o.key);
+                let raw = CString::new(opt.clone()).map_err(|e| e.to_string())?;
+                let mut env = self
+                    .factory
+                    .make_with_raw_options(&task, &raw)
+                    .map_err(|e| format!("option {opt} (inside its bounds) was refused: {e}"))?;
+                let mut obs = vec![f64::NAN; self.spec.obs_dim];
+                env.reset(self.config.seed, &mut obs)
+                    .map_err(|e| format!("reset with option {opt}: {e}"))?;
+                tried += 1;
+            }
+            for v in bad {
+                let opt = format!("{}={v}", o.key);
+                if info.normalise_options(&opt).is_ok() {
+                    return Err(format!("the host accepted option {opt} outside its declaration"));
+                }
+            }
+        }
+        pass(format!(
+            "{} option keys: {tried} values at their bounds accepted, values outside refused",
+            info.options.len()
+        ))
+    }
+
+    /// The plugin refuses an option key nobody declared, even from a host
+    /// that does not validate (the call bypasses this host's validation).
+    fn unknown_option(&self) -> Outcome {
+        let raw = c"maple_check_unknown_key=1";
+        match self.factory.make_with_raw_options(&self.task(), raw) {
+            Ok(_) => Err(format!(
+                "create accepted the undeclared option {raw:?} (a plugin must refuse options it does not take)"
+            )),
+            Err(EnvError::InvalidArgument(m)) => pass(format!("refused: {m}")),
+            Err(e) => Err(format!(
+                "the undeclared option was refused, but not as an invalid argument: {e}"
+            )),
+        }
+    }
+
+    fn no_state(&self) -> Option<String> {
+        (self.factory.info().state_dim == 0)
+            .then(|| "the env offers no get_state/set_state (ABI 1.1 state_dim 0)".into())
+    }
+
+    /// get_state after reset, set_state on another instance, get_state again:
+    /// the same vector; the host refuses state access before reset and of a
+    /// wrong length.
+    fn state_round_trip(&self) -> Outcome {
+        if let Some(why) = self.no_state() {
+            return skip(why);
+        }
+        let n = self.factory.info().state_dim;
+        let seed = self.config.seed;
+        let mut a = self.make_host()?;
+        let mut buf = vec![0.0; n];
+        if a.get_state(&mut buf).is_ok() {
+            return Err("get_state before the first reset was accepted".into());
+        }
+        let mut obs = vec![f64::NAN; self.spec.obs_dim];
+        a.reset(seed, &mut obs).map_err(|e| format!("reset: {e}"))?;
+        // Step a little so the state is not only the reset distribution's.
+        let mut act = vec![0.0; self.spec.act_dim];
+        let mut actions = self.random_actions(seed);
+        for t in 0..self.episode_limit().min(5) {
+            actions(t, &mut act);
+            if a.step(&act, &mut obs, &mut []).map_err(|e| format!("step {t}: {e}"))?.done() {
+                break;
+            }
+        }
+        let mut s = vec![f64::NAN; n];
+        a.get_state(&mut s).map_err(|e| format!("get_state: {e}"))?;
+        let mut b = self.make_host()?;
+        let mut obs_b = vec![f64::NAN; self.spec.obs_dim];
+        b.reset(seed.wrapping_add(1), &mut obs_b)
+            .map_err(|e| format!("reset: {e}"))?;
+        b.set_state(&s, &mut obs_b).map_err(|e| format!("set_state: {e}"))?;
+        if bits(&obs_b) != bits(&obs) {
+            return Err(format!(
+                "the observation after set_state {obs_b:?} differs from the one of that state {obs:?}"
+            ));
+        }
+        let mut back = vec![f64::NAN; n];
+        b.get_state(&mut back).map_err(|e| format!("get_state after set_state: {e}"))?;
+        if bits(&back) != bits(&s) {
+            return Err(format!("set_state({s:?}) then get_state gave {back:?}"));
+        }
+        if b.get_state(&mut vec![0.0; n + 1]).is_ok() {
+            return Err("get_state with a buffer of state_dim + 1 values was accepted".into());
+        }
+        pass(format!("{n} values round-trip bit for bit, with the observation"))
+    }
+
+    /// reset(seed) then steps, against another instance reset with another
+    /// seed and set_state to the first one's initial state, then the same
+    /// actions: identical bits.
+    fn set_state_then_step(&self) -> Outcome {
+        if let Some(why) = self.no_state() {
+            return skip(why);
+        }
+        let n = self.factory.info().state_dim;
+        let seed = self.config.seed;
+        let limit = self.episode_limit().min(50);
+        let mut a = self.make_host()?;
+        let mut obs = vec![f64::NAN; self.spec.obs_dim];
+        a.reset(seed, &mut obs).map_err(|e| format!("reset: {e}"))?;
+        let mut s0 = vec![f64::NAN; n];
+        a.get_state(&mut s0).map_err(|e| format!("get_state: {e}"))?;
+        let reference = self.steps_from(&mut a, &obs, limit, seed)?;
+        let mut b = self.make_host()?;
+        let mut obs_b = vec![f64::NAN; self.spec.obs_dim];
+        b.reset(seed.wrapping_add(7), &mut obs_b)
+            .map_err(|e| format!("reset: {e}"))?;
+        b.set_state(&s0, &mut obs_b).map_err(|e| format!("set_state: {e}"))?;
+        let continued = self.steps_from(&mut b, &obs_b, limit, seed)?;
+        if continued != reference {
+            return Err(format!(
+                "after set_state to the initial state of reset({seed}), {limit} steps differ from the episode of reset({seed})"
+            ));
+        }
+        pass(format!(
+            "{} steps after set_state equal the episode from that state, bit for bit",
+            reference.1
+        ))
+    }
+
+    /// Bits of `first` and of `limit` steps with the seed's random actions.
+    fn steps_from(
+        &self,
+        env: &mut HostEnv,
+        first: &[f64],
+        limit: u32,
+        seed: u64,
+    ) -> Result<(Vec<u64>, u32), String> {
+        let mut out = bits(first);
+        let mut obs = vec![f64::NAN; self.spec.obs_dim];
+        let mut terms = vec![f64::NAN; self.spec.reward_terms.len()];
+        let mut act = vec![0.0; self.spec.act_dim];
+        let mut actions = self.random_actions(seed);
+        let mut steps = 0;
+        for t in 0..limit {
+            actions(t, &mut act);
+            let st = env
+                .step(&act, &mut obs, &mut terms)
+                .map_err(|e| format!("step {t}: {e}"))?;
+            steps += 1;
+            out.extend(bits(&obs));
+            out.push(st.reward.to_bits());
+            out.extend(bits(&terms));
+            if st.done() {
+                break;
+            }
+        }
+        Ok((out, steps))
     }
 }

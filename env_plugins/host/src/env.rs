@@ -25,8 +25,9 @@ pub struct HostFactory {
     index: u32,
     spec: Arc<EnvSpec>,
     options: Option<CString>,
-    /// The spec is a config's override, not the plugin's declaration.
-    overridden: bool,
+    /// The spec describes the task-parameter vector exactly: false only with
+    /// opaque options and no override (the options define the vector then).
+    spec_is_exact: bool,
 }
 
 impl std::fmt::Debug for HostFactory {
@@ -46,16 +47,39 @@ impl HostFactory {
         plugin: Arc<LoadedPlugin>,
         index: u32,
         spec: EnvSpec,
-        options: Option<CString>,
-        overridden: bool,
-    ) -> Self {
-        Self {
+        options: Option<&str>,
+        spec_is_exact: bool,
+    ) -> Result<Self, crate::HostError> {
+        let options = options
+            .map(|o| {
+                CString::new(o).map_err(|_| crate::HostError::OptionsNul {
+                    id: spec.id.clone(),
+                })
+            })
+            .transpose()?;
+        Ok(Self {
             plugin,
             index,
             spec: Arc::new(spec),
             options,
-            overridden,
-        }
+            spec_is_exact,
+        })
+    }
+
+    /// The ABI 1.1 declaration of the env (state, layout, units, options).
+    pub fn info(&self) -> &crate::EnvInfo {
+        &self.plugin.infos()[self.index as usize]
+    }
+
+    /// The options string handed to `create` (after the host normalised it).
+    pub fn options(&self) -> Option<&str> {
+        self.options.as_ref().and_then(|o| o.to_str().ok())
+    }
+
+    /// True when the spec's task parameters describe the vector `create`
+    /// takes (false with opaque options that redefine it).
+    pub fn spec_is_exact(&self) -> bool {
+        self.spec_is_exact
     }
 
     /// The plugin the env comes from.
@@ -71,7 +95,7 @@ impl HostFactory {
     /// validates the rest. A spec override always describes the vector.
     pub fn validate_task(&self, task: &[f64]) -> Result<(), EnvError> {
         let spec = &self.spec;
-        if self.options.is_some() && !self.overridden {
+        if !self.spec_is_exact {
             return match task.iter().position(|v| !v.is_finite()) {
                 Some(i) => Err(EnvError::InvalidArgument(format!(
                     "{}: task parameter #{i} = {} is not finite",
@@ -104,6 +128,21 @@ impl HostFactory {
     /// Like [`EnvFactory::make`] but returns the concrete type.
     pub fn make_host_env(&self, task: &[f64]) -> Result<HostEnv, EnvError> {
         self.validate_task(task)?;
+        self.create(task, self.options.as_deref())
+    }
+
+    /// Calls the plugin's `create` with `options` as given, bypassing the
+    /// host's validation of the options (not of the task): the checker uses
+    /// it to see that the plugin keeps its own half of the rules.
+    pub(crate) fn make_with_raw_options(
+        &self,
+        task: &[f64],
+        options: &CStr,
+    ) -> Result<HostEnv, EnvError> {
+        self.create(task, Some(options))
+    }
+
+    fn create(&self, task: &[f64], options: Option<&CStr>) -> Result<HostEnv, EnvError> {
         let mut out: *mut MapleEnv = std::ptr::null_mut();
         let mut err = [0 as c_char; CREATE_ERR_LEN];
         let params = if task.is_empty() {
@@ -111,10 +150,7 @@ impl HostFactory {
         } else {
             task.as_ptr()
         };
-        let options = self
-            .options
-            .as_ref()
-            .map_or(std::ptr::null(), |o| o.as_ptr());
+        let options = options.map_or(std::ptr::null(), CStr::as_ptr);
         // SAFETY: the table was validated at load time; `params` holds
         // task.len() values (the declared count, checked above), `options` is
         // NULL or NUL-terminated, `out` and `err` are writable for the sizes passed.
@@ -159,6 +195,7 @@ impl HostFactory {
             terms: vec![0.0; self.spec.reward_terms.len()],
             steps: 0,
             state: State::NeedsReset,
+            state_dim: self.info().state_dim,
         })
     }
 }
@@ -176,10 +213,12 @@ impl EnvFactory for HostFactory {
 /// Where an instance is in its episode.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 enum State {
-    /// Created, or the episode ended (done or a recoverable error): reset next.
+    /// Created, or a recoverable error: reset next.
     NeedsReset,
     /// Between reset and the end of the episode.
     Running,
+    /// The episode ended (terminated or truncated): reset (or set_state) next.
+    Ended,
     /// The plugin reported an internal error (a bug or a caught panic): unusable.
     Poisoned,
 }
@@ -207,6 +246,8 @@ pub struct HostEnv {
     terms: Vec<f64>,
     steps: u32,
     state: State,
+    /// Length of the get_state/set_state vector; 0 when not offered.
+    state_dim: usize,
 }
 
 // SAFETY: the header allows moving an instance between threads between calls;
@@ -228,6 +269,95 @@ impl HostEnv {
     /// Steps taken in the current episode.
     pub fn steps(&self) -> u32 {
         self.steps
+    }
+
+    /// Length of the state vector of [`HostEnv::get_state`]; 0 when the env offers none.
+    pub fn state_dim(&self) -> usize {
+        self.state_dim
+    }
+
+    /// Refuses state access the header does not allow: none offered, the
+    /// wrong length, or no episode (before the first reset, after an error).
+    fn state_access(&self, call: &str, len: usize) -> Result<(), EnvError> {
+        if self.state == State::Poisoned {
+            return Err(self.state_error());
+        }
+        if self.state_dim == 0 || self.fns.state.is_none() {
+            return Err(EnvError::InvalidArgument(format!(
+                "{}: {call}: the env offers no state access (ABI 1.1 state_dim is 0)",
+                self.who()
+            )));
+        }
+        self.check_len("state", len, self.state_dim)?;
+        if self.state == State::NeedsReset {
+            return Err(EnvError::InvalidArgument(format!(
+                "{}: {call} without an episode (call reset first; an error ends the episode)",
+                self.who()
+            )));
+        }
+        Ok(())
+    }
+
+    /// Writes the current state (`state_dim` values; for MuJoCo qpos then
+    /// qvel). Allowed after a reset, also once the episode ended; refused
+    /// before the first reset, after an error, or with a buffer of another length.
+    pub fn get_state(&self, state: &mut [f64]) -> Result<(), EnvError> {
+        self.state_access("get_state", state.len())?;
+        let Some((get, _)) = self.fns.state else {
+            unreachable!("state_access checked that the plugin offers state access")
+        };
+        // SAFETY: `raw` is live (&self; the header makes calls on one instance
+        // exclusive, and HostEnv is not Sync); state holds state_dim values.
+        let rc = unsafe { get(self.raw.as_ptr(), state.as_mut_ptr(), state.len() as u32) };
+        if rc != MAPLE_OK {
+            let msg = format!("{} get_state: {}", self.who(), self.last_error());
+            return Err(code_error(rc, msg));
+        }
+        if let Some(i) = state.iter().position(|v| !v.is_finite()) {
+            return Err(EnvError::NonFinite(format!(
+                "{}: get_state wrote state[{i}] = {}",
+                self.who(),
+                state[i]
+            )));
+        }
+        Ok(())
+    }
+
+    /// Puts the instance into `state` and writes its observation; the episode
+    /// goes on from there with the step count kept (as Gymnasium's TimeLimit),
+    /// and an episode that had ended runs again. Refused like
+    /// [`HostEnv::get_state`], and for a non-finite value.
+    pub fn set_state(&mut self, state: &[f64], obs: &mut [f64]) -> Result<(), EnvError> {
+        self.state_access("set_state", state.len())?;
+        self.check_len("observation", obs.len(), self.spec.obs_dim)?;
+        if let Some(i) = state.iter().position(|v| !v.is_finite()) {
+            return Err(EnvError::InvalidArgument(format!(
+                "{}: set_state: state[{i}] = {} is not finite",
+                self.who(),
+                state[i]
+            )));
+        }
+        let Some((_, set)) = self.fns.state else {
+            unreachable!("state_access checked that the plugin offers state access")
+        };
+        // SAFETY: `raw` is live and used by this thread only (&mut self);
+        // state holds state_dim values and obs obs_dim (both checked above).
+        let rc = unsafe {
+            set(
+                self.raw.as_ptr(),
+                state.as_ptr(),
+                state.len() as u32,
+                obs.as_mut_ptr(),
+            )
+        };
+        if rc != MAPLE_OK {
+            return Err(self.failed_call(rc, "set_state"));
+        }
+        if let Some(i) = obs.iter().position(|v| !v.is_finite()) {
+            return Err(self.non_finite("observation", Some(i), obs[i], self.steps));
+        }
+        self.state = State::Running;
+        Ok(())
     }
 
     /// "`id` (plugin /path)": the prefix of every error message. Only built on errors.
@@ -274,6 +404,11 @@ impl HostEnv {
             State::Poisoned => EnvError::Plugin(format!(
                 "{}: instance unusable after an internal plugin error; create a new one",
                 self.who()
+            )),
+            State::Ended => EnvError::InvalidArgument(format!(
+                "{}: step after the episode ended (terminated or truncated at step {}); call reset first",
+                self.who(),
+                self.steps
             )),
             _ => EnvError::InvalidArgument(format!(
                 "{}: step without a running episode (call reset first; an episode ends when terminated, truncated or after an error)",
@@ -402,7 +537,7 @@ impl Env for HostEnv {
         let truncated =
             flags & MAPLE_STEP_TRUNCATED != 0 || self.steps >= self.spec.max_episode_steps;
         if terminated || truncated {
-            self.state = State::NeedsReset;
+            self.state = State::Ended;
         }
         Ok(Step {
             reward,

@@ -46,6 +46,9 @@ pub enum HostError {
     /// A spec override contradicts what the plugin declares.
     #[error("env `{id}`: spec override refused: {problem}")]
     SpecOverride { id: String, problem: String },
+    /// The options do not fit what the env declares (ABI 1.1 options format).
+    #[error("env `{id}`: options refused: {problem}")]
+    Options { id: String, problem: String },
     /// The options string contains a NUL byte.
     #[error("env `{id}`: options contain a NUL byte")]
     OptionsNul { id: String },

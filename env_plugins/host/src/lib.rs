@@ -25,12 +25,14 @@
 mod check;
 mod env;
 mod error;
+mod info;
 mod load;
 mod registry;
 
-pub use check::{CheckConfig, CheckReport, CheckResult, check_env};
+pub use check::{CheckConfig, CheckReport, CheckResult, Status, check_env};
 pub use env::{HostEnv, HostFactory};
 pub use error::HostError;
+pub use info::{EnvInfo, ObsRange, OptionDecl, OptionKind, OptionsFormat};
 pub use load::LoadedPlugin;
 pub use registry::{
     DISCOVERY_PREFIX, EnvEntry, PLUGIN_PATH_VAR, Registry, discovery_suffix,

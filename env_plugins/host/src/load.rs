@@ -7,10 +7,14 @@
 //! [`HostError`] naming the file.
 
 use crate::HostError;
+use crate::info::{EnvInfo, ObsRange, OptionDecl, OptionKind, OptionsFormat, valid_key};
 use maple_core::env::{EnvSpec, TaskParamSpec};
 use maple_env_abi::{
-    ABI_MAJOR, CreateFn, DestroyFn, ENTRY_SYMBOL, EntryFn, LastErrorFn, MapleEnvDesc,
-    MapleEnvPlugin, MapleTaskParam, ResetFn, StepFn,
+    ABI_MAJOR, CreateFn, DestroyFn, ENTRY_SYMBOL, EntryFn, GetStateFn, LastErrorFn,
+    MAPLE_OPTION_BOOL, MAPLE_OPTION_INT, MAPLE_OPTION_REAL, MAPLE_OPTION_STRING,
+    MAPLE_OPTIONS_KEY_VALUE, MAPLE_OPTIONS_NONE, MAPLE_OPTIONS_OPAQUE, MapleEnvDesc,
+    MapleEnvInfo, MapleEnvPlugin, MapleObsRange, MapleOptionDecl, MapleTaskParam, ResetFn,
+    SetStateFn, StepFn, TABLE_SIZE_1_0,
 };
 use std::collections::HashSet;
 use std::ffi::{CStr, c_char};
@@ -27,6 +31,8 @@ pub(crate) struct PluginFns {
     pub(crate) step: StepFn,
     pub(crate) destroy: DestroyFn,
     pub(crate) last_error: LastErrorFn,
+    /// ABI 1.1, optional (both or neither).
+    pub(crate) state: Option<(GetStateFn, SetStateFn)>,
 }
 
 /// A plugin whose table passed every check; its library stays loaded forever.
@@ -38,6 +44,7 @@ pub struct LoadedPlugin {
     abi_minor: u32,
     pub(crate) fns: PluginFns,
     envs: Vec<EnvSpec>,
+    infos: Vec<EnvInfo>,
 }
 
 impl std::fmt::Debug for LoadedPlugin {
@@ -76,6 +83,15 @@ impl LoadedPlugin {
     /// Its envs in table order (the index is the `env_index` of `create`).
     pub fn envs(&self) -> &[EnvSpec] {
         &self.envs
+    }
+    /// The ABI 1.1 declarations of its envs, parallel to [`LoadedPlugin::envs`]
+    /// ([`EnvInfo::abi_1_0`] for a 1.0 plugin).
+    pub fn infos(&self) -> &[EnvInfo] {
+        &self.infos
+    }
+    /// The ABI version the host reads the table as: `1.0` or `1.1`.
+    pub fn abi(&self) -> String {
+        format!("{ABI_MAJOR}.{}", self.abi_minor.min(maple_env_abi::ABI_MINOR))
     }
 
     /// Opens `path`, checks the table and every env declaration, and copies
@@ -138,18 +154,34 @@ impl LoadedPlugin {
                 expected: ABI_MAJOR,
             });
         }
-        let ours = size_of::<MapleEnvPlugin>();
-        if (table_size as usize) < ours {
+        // A 1.0 table ends where the 1.1 fields start; a table that declares
+        // minor >= 1 must hold them all.
+        let full = size_of::<MapleEnvPlugin>();
+        let needed = if minor >= 1 { full } else { TABLE_SIZE_1_0 };
+        if (table_size as usize) < needed {
             return Err(bad(format!(
-                "table_size {table_size} is smaller than sizeof(MapleEnvPlugin) = {ours} of ABI {ABI_MAJOR}.{minor}"
+                "table_size {table_size} is smaller than sizeof(MapleEnvPlugin) = {needed} of ABI {ABI_MAJOR}.{}",
+                minor.min(maple_env_abi::ABI_MINOR)
             )));
         }
         if !table.is_aligned() {
             return Err(bad("maple_env_entry returned a misaligned table".into()));
         }
-        // SAFETY: major is ours and the plugin declares at least our table size,
-        // so the whole struct is readable; later fields (minor > ours) are ignored.
-        let t: MapleEnvPlugin = unsafe { table.read() };
+        // Copy the part of the table the plugin declares and we know into a
+        // zeroed struct: the 1.1 fields of a 1.0 table stay zero (NULL, None).
+        // SAFETY: all-zero bytes are a valid MapleEnvPlugin (integers, raw
+        // pointers and Option<fn> whose None is the null pointer).
+        let mut t: MapleEnvPlugin = unsafe { std::mem::zeroed() };
+        let n = if minor >= 1 { full } else { TABLE_SIZE_1_0 };
+        // SAFETY: major is ours and table_size >= n, so n bytes are readable;
+        // the destination is a local of `full >= n` bytes.
+        unsafe {
+            std::ptr::copy_nonoverlapping(
+                table.cast::<u8>(),
+                (&raw mut t).cast::<u8>(),
+                n,
+            )
+        };
         check_table(&t).map_err(bad)?;
         let fns = PluginFns {
             // The four `ok_or` cannot fail: check_table refused null pointers.
@@ -160,7 +192,19 @@ impl LoadedPlugin {
             last_error: t
                 .last_error
                 .ok_or_else(|| bad("last_error is NULL".into()))?,
+            state: match (t.get_state, t.set_state) {
+                (Some(g), Some(s)) => Some((g, s)),
+                (None, None) => None,
+                _ => {
+                    return Err(bad(
+                        "get_state and set_state must both be set or both be NULL".into(),
+                    ));
+                }
+            },
         };
+        if !t.env_info.is_null() {
+            check_info_sizes(&t).map_err(bad)?;
+        }
         // SAFETY: name/version were checked non-null by check_table; the header
         // requires NUL-terminated static strings.
         let name = unsafe { read_str(t.name) }.map_err(|e| bad(format!("plugin name {e}")))?;
@@ -168,6 +212,7 @@ impl LoadedPlugin {
         let version =
             unsafe { read_str(t.version) }.map_err(|e| bad(format!("plugin version {e}")))?;
         let mut envs = Vec::with_capacity(t.n_envs as usize);
+        let mut infos = Vec::with_capacity(t.n_envs as usize);
         let mut ids = HashSet::new();
         for i in 0..t.n_envs as usize {
             // SAFETY: envs is non-null with n_envs entries of our MapleEnvDesc size
@@ -178,7 +223,24 @@ impl LoadedPlugin {
             if !ids.insert(spec.id.clone()) {
                 return Err(bad(format!("env id `{}` is declared twice", spec.id)));
             }
+            let info = if t.env_info.is_null() {
+                EnvInfo::abi_1_0(spec.task_params.len())
+            } else {
+                // SAFETY: env_info is non-null with n_envs entries of our
+                // MapleEnvInfo size (checked by check_info_sizes).
+                let raw = unsafe { t.env_info.add(i).read() };
+                // SAFETY: raw comes from the plugin's static table.
+                unsafe { read_info(&raw, &spec) }
+                    .map_err(|e| bad(format!("env `{}`: {e}", spec.id)))?
+            };
+            if info.state_dim > 0 && fns.state.is_none() {
+                return Err(bad(format!(
+                    "env `{}` declares state_dim {} but get_state/set_state are NULL",
+                    spec.id, info.state_dim
+                )));
+            }
             envs.push(spec);
+            infos.push(info);
         }
         Ok(LoadedPlugin {
             path,
@@ -188,8 +250,165 @@ impl LoadedPlugin {
             abi_minor: minor,
             fns,
             envs,
+            infos,
         })
     }
+}
+
+/// The sizes of the 1.1 nested structs must equal ours (arrays are strided by them).
+fn check_info_sizes(t: &MapleEnvPlugin) -> Result<(), String> {
+    for (what, declared, ours) in [
+        ("env_info_size", t.env_info_size, size_of::<MapleEnvInfo>()),
+        ("obs_range_size", t.obs_range_size, size_of::<MapleObsRange>()),
+        (
+            "option_decl_size",
+            t.option_decl_size,
+            size_of::<MapleOptionDecl>(),
+        ),
+    ] {
+        if declared as usize != ours {
+            return Err(format!("{what} {declared} differs from the host's {ours}"));
+        }
+    }
+    if !t.env_info.is_aligned() {
+        return Err("env_info pointer is misaligned".into());
+    }
+    Ok(())
+}
+
+/// Checks one env's 1.1 declaration against its spec and copies it.
+///
+/// # Safety
+/// Every pointer in `r` is null or valid for the counts it declares.
+unsafe fn read_info(r: &MapleEnvInfo, spec: &EnvSpec) -> Result<EnvInfo, String> {
+    if r.struct_size as usize != size_of::<MapleEnvInfo>() {
+        return Err(format!(
+            "env_info struct_size {} differs from {}",
+            r.struct_size,
+            size_of::<MapleEnvInfo>()
+        ));
+    }
+    for (what, n) in [
+        ("state_dim", r.state_dim),
+        ("n_obs_ranges", r.n_obs_ranges),
+        ("n_options", r.n_options),
+    ] {
+        if n > MAX_COUNT {
+            return Err(format!("{what} {n} is implausible (limit {MAX_COUNT})"));
+        }
+    }
+    // SAFETY: forwarded contract (n_obs_ranges entries).
+    let raw_ranges = unsafe { read_array(r.obs_ranges, r.n_obs_ranges, "obs_ranges") }?;
+    let mut obs_layout: Vec<ObsRange> = Vec::with_capacity(raw_ranges.len());
+    for (i, o) in raw_ranges.iter().enumerate() {
+        // SAFETY: forwarded contract.
+        let name = unsafe { read_str(o.name) }.map_err(|e| format!("obs range #{i} name {e}"))?;
+        let (start, len) = (o.start as usize, o.len as usize);
+        if name.is_empty() || obs_layout.iter().any(|r| r.name == name) {
+            return Err(format!("obs range name {name:?} is empty or repeated"));
+        }
+        if len == 0 || start + len > spec.obs_dim {
+            return Err(format!(
+                "obs range `{name}` [{start}, {}) is empty or exceeds obs_dim {}",
+                start + len,
+                spec.obs_dim
+            ));
+        }
+        if let Some(other) = obs_layout
+            .iter()
+            .find(|r| start < r.start + r.len && r.start < start + len)
+        {
+            return Err(format!(
+                "obs ranges `{name}` and `{}` overlap",
+                other.name
+            ));
+        }
+        obs_layout.push(ObsRange { name, start, len });
+    }
+    let n_params = spec.task_params.len();
+    let mut task_param_units = vec![None; n_params];
+    if !r.task_param_units.is_null() && n_params > 0 {
+        // SAFETY: forwarded contract (n_task_params entries when non-null).
+        let raw = unsafe { read_array(r.task_param_units, n_params as u32, "task_param_units") }?;
+        for (i, &p) in raw.iter().enumerate() {
+            if p.is_null() {
+                continue;
+            }
+            // SAFETY: forwarded contract.
+            let unit = unsafe { read_str(p) }
+                .map_err(|e| format!("unit of `{}` {e}", spec.task_params[i].name))?;
+            if unit.len() > 16 || unit.chars().any(|c| c.is_whitespace() || c.is_control()) {
+                return Err(format!(
+                    "unit {unit:?} of `{}` is longer than 16 bytes or contains whitespace",
+                    spec.task_params[i].name
+                ));
+            }
+            if !unit.is_empty() {
+                task_param_units[i] = Some(unit);
+            }
+        }
+    }
+    let options_format = match r.options_format {
+        MAPLE_OPTIONS_NONE => OptionsFormat::None,
+        MAPLE_OPTIONS_OPAQUE => OptionsFormat::Opaque,
+        MAPLE_OPTIONS_KEY_VALUE => OptionsFormat::KeyValue,
+        other => return Err(format!("options_format {other} is not a MAPLE_OPTIONS_* value")),
+    };
+    if r.n_options > 0 && options_format != OptionsFormat::KeyValue {
+        return Err(format!(
+            "declares {} options but its options_format is not MAPLE_OPTIONS_KEY_VALUE",
+            r.n_options
+        ));
+    }
+    // SAFETY: forwarded contract (n_options entries).
+    let raw_options = unsafe { read_array(r.options, r.n_options, "options") }?;
+    let mut options: Vec<OptionDecl> = Vec::with_capacity(raw_options.len());
+    for (i, o) in raw_options.iter().enumerate() {
+        // SAFETY: forwarded contract.
+        let key = unsafe { read_str(o.key) }.map_err(|e| format!("option #{i} key {e}"))?;
+        if !valid_key(&key) || options.iter().any(|d| d.key == key) {
+            return Err(format!(
+                "option key {key:?} is repeated or not [A-Za-z0-9_.-]+"
+            ));
+        }
+        // SAFETY: forwarded contract.
+        let description = unsafe { read_str(o.description) }
+            .map_err(|e| format!("option `{key}` description {e}"))?;
+        let bounds_ok = o.low.is_finite() && o.high.is_finite() && o.low <= o.high;
+        let kind = match o.r#type {
+            MAPLE_OPTION_REAL if bounds_ok => OptionKind::Real {
+                low: o.low,
+                high: o.high,
+            },
+            MAPLE_OPTION_INT if bounds_ok && o.low.fract() == 0.0 && o.high.fract() == 0.0 => {
+                OptionKind::Int {
+                    low: o.low as i64,
+                    high: o.high as i64,
+                }
+            }
+            MAPLE_OPTION_BOOL => OptionKind::Bool,
+            MAPLE_OPTION_STRING => OptionKind::String,
+            MAPLE_OPTION_REAL | MAPLE_OPTION_INT => {
+                return Err(format!(
+                    "option `{key}`: bounds [{}, {}] are not finite (integers for INT) with low <= high",
+                    o.low, o.high
+                ));
+            }
+            other => return Err(format!("option `{key}`: type {other} is not a MAPLE_OPTION_* value")),
+        };
+        options.push(OptionDecl {
+            key,
+            description,
+            kind,
+        });
+    }
+    Ok(EnvInfo {
+        state_dim: r.state_dim as usize,
+        obs_layout,
+        task_param_units,
+        options_format,
+        options,
+    })
 }
 
 /// Checks of the table itself (sizes, counts, non-null pointers).

@@ -2,10 +2,10 @@
 //!
 //! A registry is a value, not global state: the CLI builds one per command.
 
-use crate::{HostError, HostFactory, LoadedPlugin};
+use crate::{EnvInfo, HostError, HostFactory, LoadedPlugin, OptionsFormat};
 use maple_core::env::{EnvFactory, EnvSpec};
 use serde::Serialize;
-use std::ffi::{CString, OsStr};
+use std::ffi::OsStr;
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
@@ -40,6 +40,10 @@ pub struct EnvEntry {
     pub plugin_path: PathBuf,
     /// The plugin's declared name.
     pub plugin_name: String,
+    /// The ABI version the plugin speaks as the host reads it (`1.0`, `1.1`).
+    pub abi: String,
+    /// State access, observation layout, units and options (ABI 1.1).
+    pub info: EnvInfo,
 }
 
 /// The loaded plugins. Libraries are never unloaded, so dropping a registry
@@ -160,10 +164,12 @@ impl Registry {
         self.plugins
             .iter()
             .flat_map(|p| {
-                p.envs().iter().map(|spec| EnvEntry {
+                p.envs().iter().zip(p.infos()).map(|(spec, info)| EnvEntry {
                     spec: spec.clone(),
                     plugin_path: p.path().to_path_buf(),
                     plugin_name: p.name().to_owned(),
+                    abi: p.abi(),
+                    info: info.clone(),
                 })
             })
             .collect()
@@ -219,10 +225,24 @@ impl Registry {
             });
         };
         let declared = &plugin.envs()[index];
+        let info = &plugin.infos()[index];
+        // The host's half of the options rules: refused before any create.
+        let options = match options {
+            None => None,
+            Some(raw) => info
+                .normalise_options(raw)
+                .map_err(|problem| HostError::Options {
+                    id: id.to_owned(),
+                    problem,
+                })?,
+        };
+        let options = options.as_deref();
+        // Only opaque options may redefine the task parameters.
+        let redefines = options.is_some() && info.options_format == OptionsFormat::Opaque;
         let overridden = spec_override.is_some();
         let spec = match spec_override {
             Some(o) => {
-                check_override(declared, &o, options.is_some()).map_err(|problem| {
+                check_override(declared, &o, redefines).map_err(|problem| {
                     HostError::SpecOverride {
                         id: id.to_owned(),
                         problem,
@@ -232,16 +252,13 @@ impl Registry {
             }
             None => declared.clone(),
         };
-        let options = options
-            .map(|o| CString::new(o).map_err(|_| HostError::OptionsNul { id: id.to_owned() }))
-            .transpose()?;
-        Ok(HostFactory::new(
+        HostFactory::new(
             Arc::clone(plugin),
             index as u32,
             spec,
             options,
-            overridden,
-        ))
+            overridden || !redefines,
+        )
     }
 }
 

@@ -161,22 +161,35 @@ fn options_reach_the_plugin() {
         .factory_with_options("PointGoal-v0", Some("work=10"), None)
         .unwrap();
     assert!(f.make(&[0.0]).is_ok());
-    let f = r
-        .factory_with_options("PointGoal-v0", Some("turbo"), None)
-        .unwrap();
-    let e = f.make(&[0.0]).err().unwrap().to_string();
+    // Declared key=value options (ABI 1.1) are refused by the host before any create.
+    let e = r
+        .factory_with_options("PointGoal-v0", Some("turbo=1"), None)
+        .unwrap_err()
+        .to_string();
     assert!(
-        e.contains("unknown option `turbo`") && e.contains("libmaple_env_toy"),
+        e.contains("PointGoal-v0") && e.contains("unknown option `turbo` (known: work (integer"),
         "{e}"
     );
+    let e = r
+        .factory_with_options("PointGoal-v0", Some("work=-1"), None)
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("option work=\"-1\": expected integer in [0, "), "{e}");
+    // Normalised: spaces dropped, the plugin sees `work=3`.
+    let f = r
+        .host_factory("PointGoal-v0", Some(" work = 3 ,"), None)
+        .unwrap();
+    assert_eq!(f.options(), Some("work=3"));
 }
 
 #[test]
 fn toy_envs_pass_the_conformance_checker() {
     let r = toy();
     for id in ["PointGoal-v0", "Pendulum-v0"] {
-        let report = check_env(&*r.factory(id).unwrap(), &CheckConfig::default());
+        let report = check_env(&r.host_factory(id, None, None).unwrap(), &CheckConfig::default());
         assert!(report.passed(), "{report:#?}");
+        // Every ABI 1.1 check is exercised on the toy envs (none skipped).
+        assert_eq!(report.skipped().count(), 0, "{report:#?}");
     }
 }
 
@@ -209,12 +222,145 @@ fn the_c_example_loads_and_passes() {
         &[],
     );
     let r = Registry::discover_in(None, Some(dir.path().as_os_str()), &[]).unwrap();
-    let report = check_env(
-        &*r.factory("CPointMass-v0").unwrap(),
-        &CheckConfig::default(),
-    );
+    let f = r.host_factory("CPointMass-v0", None, None).unwrap();
+    let report = check_env(&f, &CheckConfig::default());
     assert!(report.passed(), "{report:#?}");
+    assert_eq!(report.skipped().count(), 0, "the C example implements all of 1.1: {report:#?}");
     assert_eq!(r.plugins()[0].path(), lib);
+    assert_eq!(r.plugins()[0].abi(), "1.1");
+    let info = f.info();
+    assert_eq!(info.state_dim, 4);
+    assert_eq!(info.obs_name(2).as_deref(), Some("vx"));
+    assert_eq!(info.task_param_units, [Some("m".to_string()), Some("m".to_string())]);
+    // Its key=value options reach it and change the MDP; bad ones are refused by the host.
+    let damped = r
+        .host_factory("CPointMass-v0", Some("damping=5, ctrl_cost=0"), None)
+        .unwrap();
+    assert_eq!(damped.options(), Some("damping=5,ctrl_cost=0"));
+    let plain = episode(&mut *f.make(&[1.0, 0.0]).unwrap(), 1, &[1.0, 1.0]).0;
+    let other = episode(&mut *damped.make(&[1.0, 0.0]).unwrap(), 1, &[1.0, 1.0]).0;
+    assert_ne!(plain, other, "the options change the dynamics");
+    let e = r
+        .host_factory("CPointMass-v0", Some("damping=6"), None)
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("option damping=\"6\": expected real in [0, 5]"), "{e}");
+    let report = check_env(&damped, &CheckConfig::default());
+    assert!(report.passed(), "{report:#?}");
+}
+
+#[test]
+fn a_1_0_plugin_still_loads_and_runs() {
+    // The C example as it was under ABI 1.0, compiled against the frozen 1.0 header.
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("pm10.so");
+    let st = Command::new(std::env::var("CC").unwrap_or_else(|_| "cc".into()))
+        .args(["-shared", "-fPIC", "-I"])
+        .arg(repo().join("env_plugins/fixtures/abi_1_0"))
+        .arg(repo().join("env_plugins/fixtures/abi_1_0/point_mass_1_0.c"))
+        .arg("-o")
+        .arg(&out)
+        .arg("-lm")
+        .status()
+        .unwrap();
+    assert!(st.success());
+    let mut r = Registry::new();
+    r.add_path(&out).expect("a 1.0 plugin loads");
+    let p = &r.plugins()[0];
+    assert_eq!((p.abi_minor(), p.abi()), (0, "1.0".to_string()));
+    let f = r.host_factory("CPointMass10-v0", None, None).unwrap();
+    assert_eq!(*f.info(), maple_env_host::EnvInfo::abi_1_0(2));
+    let report = check_env(&f, &CheckConfig::default());
+    assert!(report.passed(), "{report:#?}");
+    // What 1.0 cannot declare is skipped, not passed.
+    let skipped: Vec<&str> = report.skipped().map(|c| c.name).collect();
+    assert_eq!(
+        skipped,
+        ["obs_layout", "task_param_units", "options_declared", "state_round_trip", "set_state_then_step"]
+    );
+    // State access is refused by the host, not passed to the plugin.
+    let mut env = f.make_host_env(&[1.0, 0.0]).unwrap();
+    let mut obs = [0.0; 4];
+    env.reset(0, &mut obs).unwrap();
+    let e = env.get_state(&mut [0.0; 4]).unwrap_err().to_string();
+    assert!(e.contains("offers no state access"), "{e}");
+    // Its episodes equal those of the 1.1 example (same MDP, defaults).
+    let dir11 = tempfile::tempdir().unwrap();
+    compile(
+        "env_plugins/examples/c_point_mass/point_mass.c",
+        dir11.path(),
+        "libmaple_env_c_point_mass.so",
+        &[],
+    );
+    let r11 = Registry::discover_in(None, Some(dir11.path().as_os_str()), &[]).unwrap();
+    let a = episode(&mut *f.make(&[0.3, -0.4]).unwrap(), 5, &[0.2, 0.7]).0;
+    let b = episode(
+        &mut *r11.factory("CPointMass-v0").unwrap().make(&[0.3, -0.4]).unwrap(),
+        5,
+        &[0.2, 0.7],
+    )
+    .0;
+    assert_eq!(a, b);
+}
+
+#[test]
+fn the_host_enforces_the_episode_rules_before_the_plugin_sees_a_call() {
+    let r = toy();
+    let f = r.host_factory("Pendulum-v0", None, None).unwrap();
+    let mut env = f.make_host_env(&[1.0, 1.0]).unwrap();
+    let (mut obs, mut state) = ([0.0; 3], [0.0; 2]);
+    let msg = |e: EnvError| e.to_string();
+    // Before reset: step, get_state and set_state are refused.
+    assert!(msg(env.step(&[0.0], &mut obs, &mut []).unwrap_err()).contains("call reset first"));
+    assert!(msg(env.get_state(&mut state).unwrap_err()).contains("without an episode"));
+    assert!(msg(env.set_state(&state, &mut obs).unwrap_err()).contains("without an episode"));
+    env.reset(4, &mut obs).unwrap();
+    // Wrong lengths and NaN are refused.
+    assert!(msg(env.step(&[0.0, 0.0], &mut obs, &mut []).unwrap_err()).contains("action buffer has 2 values, the env declares 1"));
+    assert!(msg(env.get_state(&mut [0.0; 3]).unwrap_err()).contains("state buffer has 3 values"));
+    assert!(msg(env.set_state(&[f64::NAN, 0.0], &mut obs).unwrap_err()).contains("state[0] = NaN is not finite"));
+    // The host truncates at the limit; a step after it is refused with the step count.
+    let mut n = 0;
+    while !env.step(&[0.1], &mut obs, &mut []).unwrap().done() {
+        n += 1;
+    }
+    assert_eq!(n + 1, 200);
+    assert!(msg(env.step(&[0.1], &mut obs, &mut []).unwrap_err()).contains("after the episode ended"));
+    // The state can still be read; set_state continues the episode (Gymnasium keeps the
+    // TimeLimit count, so the next step is truncated again).
+    env.get_state(&mut state).unwrap();
+    env.set_state(&[0.5, 0.0], &mut obs).unwrap();
+    assert_eq!(obs, [0.5f64.cos(), 0.5f64.sin(), 0.0]);
+    let st = env.step(&[0.0], &mut obs, &mut []).unwrap();
+    assert!(st.truncated, "the step count is kept across set_state");
+    // The plugin refuses a state out of its domain, as its own error.
+    env.reset(4, &mut obs).unwrap();
+    let e = msg(env.set_state(&[0.0, 100.0], &mut obs).unwrap_err());
+    assert!(e.contains("theta_dot 100 is outside"), "{e}");
+    // Options with a NUL are refused before create.
+    let e = r.host_factory("PointGoal-v0", Some("work=1\0"), None).unwrap_err();
+    assert!(matches!(e, HostError::OptionsNul { .. } | HostError::Options { .. }), "{e}");
+}
+
+#[test]
+fn the_checker_reports_skip_for_what_it_cannot_exercise() {
+    let r = toy();
+    // A step limit beyond the checker's budget: truncation is skipped, not passed.
+    let f = r.host_factory("PointGoal-v0", None, None).unwrap();
+    let config = CheckConfig {
+        max_steps: 10,
+        ..CheckConfig::default()
+    };
+    let report = check_env(&f, &config);
+    let t = report.checks.iter().find(|c| c.name == "truncation_at_limit").unwrap();
+    assert_eq!(t.status, maple_env_host::Status::Skip, "{t:?}");
+    assert!(report.passed(), "a skip is not a failure");
+    // --task: the episodes run on the given task.
+    let config = CheckConfig {
+        task: Some(vec![3.0]),
+        ..CheckConfig::default()
+    };
+    assert!(check_env(&f, &config).passed());
 }
 
 #[test]
@@ -227,6 +373,15 @@ fn every_broken_table_is_refused_with_a_precise_message() {
         desc + 8
     );
     let small = format!("table_size 16 is smaller than sizeof(MapleEnvPlugin) = {table}");
+    let short = format!(
+        "table_size {} is smaller than sizeof(MapleEnvPlugin) = {table} of ABI 1.1",
+        maple_env_abi::TABLE_SIZE_1_0
+    );
+    let info_size = format!(
+        "env_info_size {} differs from the host's {}",
+        size_of::<maple_env_abi::MapleEnvInfo>() + 8,
+        size_of::<maple_env_abi::MapleEnvInfo>()
+    );
     let cases = [
         ("NO_ENTRY", "no entry symbol `maple_env_entry`"),
         ("WRONG_MAJOR", "ABI major version 2, this maple speaks 1"),
@@ -246,6 +401,26 @@ fn every_broken_table_is_refused_with_a_precise_message() {
         ("ZERO_OBS", "obs_dim is 0"),
         ("BAD_UTF8", "env #0: id is not valid UTF-8"),
         ("NULL_TABLE", "maple_env_entry returned NULL"),
+        ("MINOR_SHORT", short.as_str()),
+        (
+            "HALF_STATE",
+            "get_state and set_state must both be set or both be NULL",
+        ),
+        (
+            "STATE_NO_FNS",
+            "declares state_dim 2 but get_state/set_state are NULL",
+        ),
+        (
+            "RANGE_OUTSIDE",
+            "obs range `x` [0, 2) is empty or exceeds obs_dim 1",
+        ),
+        ("RANGE_OVERLAP", "obs ranges `y` and `x` overlap"),
+        (
+            "OPTION_FORMAT",
+            "options_format 7 is not a MAPLE_OPTIONS_* value",
+        ),
+        ("OPTION_BOUNDS", "option `gain`: bounds [2, 1] are not finite"),
+        ("INFO_SIZE", info_size.as_str()),
     ];
     for (variant, problem) in cases {
         let lib = compile(
@@ -297,4 +472,34 @@ fn discovery_only_takes_files_matching_the_pattern() {
             .contains(&format!("plugin {}: ABI major version 2", broken.display())),
         "{e}"
     );
+}
+
+#[test]
+fn the_1_0_table_is_a_prefix_of_the_1_1_table() {
+    // sizeof(MapleEnvPlugin) of the frozen 1.0 header is where the 1.1 fields start.
+    let dir = tempfile::tempdir().unwrap();
+    let src = dir.path().join("size.c");
+    std::fs::write(
+        &src,
+        "#include <stdio.h>\n#include <stddef.h>\n#include \"maple_env.h\"\n\
+         int main(void) { printf(\"%zu %zu\", sizeof(MapleEnvPlugin), offsetof(MapleEnvPlugin, last_error)); return 0; }\n",
+    )
+    .unwrap();
+    let exe = dir.path().join("size");
+    let st = Command::new(std::env::var("CC").unwrap_or_else(|_| "cc".into()))
+        .arg("-I")
+        .arg(repo().join("env_plugins/fixtures/abi_1_0"))
+        .arg(&src)
+        .arg("-o")
+        .arg(&exe)
+        .status()
+        .unwrap();
+    assert!(st.success());
+    let out = String::from_utf8(Command::new(&exe).output().unwrap().stdout).unwrap();
+    let expected = format!(
+        "{} {}",
+        maple_env_abi::TABLE_SIZE_1_0,
+        std::mem::offset_of!(maple_env_abi::MapleEnvPlugin, last_error)
+    );
+    assert_eq!(out, expected);
 }

@@ -183,6 +183,26 @@ impl MujocoEnv {
         Ok(())
     }
 
+    /// Write the state, qpos then qvel (length [`EnvKind::state_dim`]), as Gymnasium's
+    /// `set_state` takes it.
+    pub fn get_state(&self, state: &mut [f64]) -> Result<(), MujocoEnvError> {
+        let (qpos, qvel) = (self.data.qpos(), self.data.qvel());
+        if state.len() != qpos.len() + qvel.len() {
+            return Err(MujocoEnvError::InvalidState(format!(
+                "{}: get_state needs {} values (qpos {} then qvel {}), got {}",
+                self.kind.id(),
+                qpos.len() + qvel.len(),
+                qpos.len(),
+                qvel.len(),
+                state.len()
+            )));
+        }
+        let (p, v) = state.split_at_mut(qpos.len());
+        p.copy_from_slice(qpos);
+        v.copy_from_slice(qvel);
+        Ok(())
+    }
+
     /// Write the current observation (length [`EnvKind::obs_dim`]).
     pub fn observe(&self, obs: &mut [f64]) -> Result<(), MujocoEnvError> {
         let want = self.kind.obs_dim();

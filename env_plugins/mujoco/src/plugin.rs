@@ -2,7 +2,9 @@
 
 use crate::{EnvKind, MujocoEnv, MujocoEnvError, task};
 use maple_env_abi::MAPLE_ERR_INTERNAL;
-use maple_env_abi::export::{EnvDef, Plugin, PluginEnv, PluginError, StepOut, TaskParamDef};
+use maple_env_abi::export::{
+    EnvDef, OptionsFormat, Plugin, PluginEnv, PluginError, StepOut, TaskParamDef,
+};
 
 /// Gymnasium's TimeLimit for all six envs; the host truncates there.
 pub const MAX_EPISODE_STEPS: u32 = 1000;
@@ -44,10 +46,17 @@ pub fn env_def(kind: EnvKind) -> EnvDef {
                 high: p.high,
                 // Every default of the table is given explicitly.
                 default_value: p.default.unwrap_or(p.low),
+                // The default parameters are hinge-joint limits in the model file's angle unit.
+                unit: Some(if kind.angle_in_degrees() { "deg" } else { "rad" }.into()),
             })
             .collect(),
         reward_terms: kind.reward_terms().iter().map(|s| s.to_string()).collect(),
         max_episode_steps: MAX_EPISODE_STEPS,
+        state_dim: kind.state_dim(),
+        obs_layout: kind.obs_layout(),
+        // The JSON task-distribution definition (see `task`), unknown to the host.
+        options_format: OptionsFormat::Opaque,
+        options: Vec::new(),
     }
 }
 
@@ -72,6 +81,24 @@ impl PluginEnv for Instance {
             terminated: out.terminated,
             truncated: false,
         })
+    }
+
+    /// qpos then qvel, as Gymnasium's `set_state` takes them.
+    fn get_state(&self, state: &mut [f64]) -> Result<(), PluginError> {
+        Ok(self.env.get_state(state)?)
+    }
+
+    fn set_state(&mut self, state: &[f64], obs: &mut [f64]) -> Result<(), PluginError> {
+        let nq = self.env.data().qpos().len();
+        if state.len() < nq {
+            return Err(PluginError::invalid(format!(
+                "set_state: {} values, need qpos ({nq}) then qvel",
+                state.len()
+            )));
+        }
+        let (qpos, qvel) = state.split_at(nq);
+        self.env.set_state(qpos, qvel)?;
+        Ok(self.env.observe(obs)?)
     }
 }
 

@@ -17,6 +17,10 @@ fn declared_specs_match_the_compiled_models() {
         }
         let mut obs = vec![0.0; kind.obs_dim()];
         env.observe(&mut obs).expect("observe fits obs_dim");
+        // The state vector is qpos then qvel; the layout names every observation element.
+        assert_eq!(kind.state_dim(), m.nq() as usize + m.nv() as usize, "{}", kind.id());
+        let layout = kind.obs_layout();
+        assert_eq!(layout.iter().map(|r| r.len).sum::<usize>(), kind.obs_dim(), "{}", kind.id());
         // Every default task parameter names a limited joint whose model value it is
         // (except Ant, whose model value -30° lies outside MAPLE's interval).
         for p in kind.default_task_params() {
@@ -274,5 +278,58 @@ fn the_c_table_creates_resets_and_steps() {
             .to_string_lossy()
             .into_owned();
         assert!(msg.contains("bthigh"), "{msg}");
+    }
+}
+
+/// One episode of `steps` steps with fixed pseudo-random actions from the current state
+/// (after `start` put it there): the observation and reward bits.
+fn continue_from(env: &mut MujocoEnv, kind: EnvKind, steps: usize) -> Vec<u64> {
+    let n_act = kind.action_bounds().0.len();
+    let mut obs = vec![0.0; kind.obs_dim()];
+    let mut terms = vec![0.0; kind.reward_terms().len()];
+    let mut bits = Vec::new();
+    for t in 0..steps {
+        let act: Vec<f64> = (0..n_act)
+            .map(|i| ((t * 7 + i * 3) % 11) as f64 / 5.5 - 1.0)
+            .map(|a| a * 0.4)
+            .collect();
+        let out = env.step(&act, &mut obs, &mut terms).expect("step");
+        bits.extend(obs.iter().map(|x| x.to_bits()));
+        bits.push(out.reward.to_bits());
+    }
+    bits
+}
+
+#[test]
+fn set_state_then_step_equals_the_trajectory_from_that_state() {
+    for kind in EnvKind::ALL {
+        let n = kind.state_dim();
+        // The reference: reset(5), its state s0, then 20 steps.
+        let mut a = MujocoEnv::new(kind).expect("a");
+        let mut obs_a = vec![0.0; kind.obs_dim()];
+        a.reset(5, &mut obs_a).expect("reset");
+        let mut s0 = vec![0.0; n];
+        a.get_state(&mut s0).expect("get_state");
+        let reference = continue_from(&mut a, kind, 20);
+        // Another instance, reset with another seed, put into s0: the same observation and
+        // the same trajectory, bit for bit.
+        let mut b = MujocoEnv::new(kind).expect("b");
+        let mut obs_b = vec![0.0; kind.obs_dim()];
+        b.reset(99, &mut obs_b).expect("reset");
+        assert_ne!(obs_a, obs_b, "{}: seeds 5 and 99 differ", kind.id());
+        let (qpos, qvel) = s0.split_at(b.data().qpos().len());
+        b.set_state(qpos, qvel).expect("set_state");
+        b.observe(&mut obs_b).expect("observe");
+        assert_eq!(obs_a, obs_b, "{}: observation of the set state", kind.id());
+        assert_eq!(continue_from(&mut b, kind, 20), reference, "{}", kind.id());
+        // Round trip mid-episode: get, set, get gives the same state.
+        let mut mid = vec![0.0; n];
+        b.get_state(&mut mid).expect("get_state");
+        let (qpos, qvel) = mid.split_at(b.data().qpos().len());
+        a.set_state(qpos, qvel).expect("set_state");
+        let mut again = vec![0.0; n];
+        a.get_state(&mut again).expect("get_state");
+        assert_eq!(mid, again, "{}: get/set round trip", kind.id());
+        assert!(a.get_state(&mut vec![0.0; n + 1]).is_err());
     }
 }

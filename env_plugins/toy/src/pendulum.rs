@@ -1,7 +1,7 @@
 //! `Pendulum-v0`: Gymnasium's pendulum swing-up with the pole's length and mass as task parameters.
 
 use crate::{SplitMix64, busy_work, check_param, parse_options};
-use maple_env_abi::export::{EnvDef, PluginEnv, PluginError, StepOut, TaskParamDef};
+use maple_env_abi::export::{EnvDef, ObsRangeDef, PluginEnv, PluginError, StepOut, TaskParamDef};
 use std::f64::consts::PI;
 
 /// Env id.
@@ -54,16 +54,27 @@ impl Pendulum {
                     low: 0.5,
                     high: 1.5,
                     default_value: 1.0,
+                    unit: Some("m".into()),
                 },
                 TaskParamDef {
                     name: "mass".into(),
                     low: 0.5,
                     high: 1.5,
                     default_value: 1.0,
+                    unit: Some("kg".into()),
                 },
             ],
             reward_terms: vec!["angle".into(), "velocity".into(), "ctrl".into()],
             max_episode_steps: MAX_EPISODE_STEPS,
+            // [θ, θ̇]: the observation shows θ only through cos and sin.
+            state_dim: 2,
+            obs_layout: vec![
+                ObsRangeDef { name: "cos_theta".into(), start: 0, len: 1 },
+                ObsRangeDef { name: "sin_theta".into(), start: 1, len: 1 },
+                ObsRangeDef { name: "theta_dot".into(), start: 2, len: 1 },
+            ],
+            options_format: crate::OPTIONS_FORMAT,
+            options: crate::options(),
         }
     }
 
@@ -98,6 +109,25 @@ impl PluginEnv for Pendulum {
         let mut rng = SplitMix64::new(seed);
         self.theta = rng.uniform(-PI, PI);
         self.theta_dot = rng.uniform(-1.0, 1.0);
+        self.observe(obs);
+        Ok(())
+    }
+
+    /// The state `[θ, θ̇]`.
+    fn get_state(&self, state: &mut [f64]) -> Result<(), PluginError> {
+        state.copy_from_slice(&[self.theta, self.theta_dot]);
+        Ok(())
+    }
+
+    fn set_state(&mut self, state: &[f64], obs: &mut [f64]) -> Result<(), PluginError> {
+        if state[1].abs() > MAX_SPEED {
+            return Err(PluginError::invalid(format!(
+                "{ID}: set_state: theta_dot {} is outside [-{MAX_SPEED}, {MAX_SPEED}]",
+                state[1]
+            )));
+        }
+        self.theta = state[0];
+        self.theta_dot = state[1];
         self.observe(obs);
         Ok(())
     }

@@ -1,7 +1,7 @@
 //! `PointGoal-v0`: steer a 2-D point to a goal at distance 1.
 
 use crate::{SplitMix64, busy_work, check_param, parse_options};
-use maple_env_abi::export::{EnvDef, PluginEnv, PluginError, StepOut, TaskParamDef};
+use maple_env_abi::export::{EnvDef, ObsRangeDef, PluginEnv, PluginError, StepOut, TaskParamDef};
 use std::f64::consts::TAU;
 
 /// Env id.
@@ -47,9 +47,18 @@ impl PointGoal {
                 // [0, 2π): the host samples the closed box, and 2π is the same goal as 0.
                 high: TAU,
                 default_value: 0.0,
+                unit: Some("rad".into()),
             }],
             reward_terms: vec!["distance".into(), "ctrl".into()],
             max_episode_steps: MAX_EPISODE_STEPS,
+            // The state is the position, which is also the observation.
+            state_dim: 2,
+            obs_layout: vec![
+                ObsRangeDef { name: "x".into(), start: 0, len: 1 },
+                ObsRangeDef { name: "y".into(), start: 1, len: 1 },
+            ],
+            options_format: crate::OPTIONS_FORMAT,
+            options: crate::options(),
         }
     }
 
@@ -82,6 +91,18 @@ impl PluginEnv for PointGoal {
             rng.uniform(-RESET_NOISE, RESET_NOISE),
             rng.uniform(-RESET_NOISE, RESET_NOISE),
         ];
+        obs.copy_from_slice(&self.pos);
+        Ok(())
+    }
+
+    /// The state `[x, y]`.
+    fn get_state(&self, state: &mut [f64]) -> Result<(), PluginError> {
+        state.copy_from_slice(&self.pos);
+        Ok(())
+    }
+
+    fn set_state(&mut self, state: &[f64], obs: &mut [f64]) -> Result<(), PluginError> {
+        self.pos.copy_from_slice(state);
         obs.copy_from_slice(&self.pos);
         Ok(())
     }

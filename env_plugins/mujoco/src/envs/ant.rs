@@ -12,6 +12,9 @@ pub(super) static SPEC: EnvSpec = EnvSpec {
     qvel_noise: Noise::Gaussian,
     angles_in_degrees: true,
     obs_dim: 105,
+    obs_layout: &[("qpos[2:]", 13), ("qvel", 14), ("cfrc_ext[1:] (clipped to [-1, 1])", 78)],
+    nq: 15,
+    nv: 14,
     act_dim: 8,
     action_bound: 1.0,
     reward_terms: &[

@@ -13,6 +13,9 @@ pub(super) static SPEC: EnvSpec = EnvSpec {
     // half_cheetah.xml sets `angle="radian"`.
     angles_in_degrees: false,
     obs_dim: 17,
+    obs_layout: &[("qpos[1:]", 8), ("qvel", 9)],
+    nq: 9,
+    nv: 9,
     act_dim: 6,
     action_bound: 1.0,
     reward_terms: &["reward_forward", "reward_ctrl"],

@@ -12,6 +12,9 @@ pub(super) static SPEC: EnvSpec = EnvSpec {
     qvel_noise: Noise::Uniform,
     angles_in_degrees: true,
     obs_dim: 348,
+    obs_layout: &[("qpos[2:]", 22), ("qvel", 23), ("cinert[1:]", 130), ("cvel[1:]", 78), ("qfrc_actuator[6:]", 17), ("cfrc_ext[1:]", 78)],
+    nq: 24,
+    nv: 23,
     act_dim: 17,
     action_bound: 0.4,
     reward_terms: &[

@@ -31,6 +31,13 @@ pub(crate) struct EnvSpec {
     pub(crate) angles_in_degrees: bool,
     /// Observation length.
     pub(crate) obs_dim: usize,
+    /// The observation as consecutive named ranges (name, length), summing to `obs_dim`.
+    pub(crate) obs_layout: &'static [(&'static str, usize)],
+    /// Lengths of qpos and qvel (checked against the compiled model by a test); the state
+    /// vector of `get_state`/`set_state` is qpos then qvel.
+    pub(crate) nq: usize,
+    /// See [`Self::nq`].
+    pub(crate) nv: usize,
     /// Number of actuators; every action lies in `[-action_bound, action_bound]` (the
     /// actuators' ctrlrange, checked against the model by a test).
     pub(crate) act_dim: usize,
@@ -208,6 +215,29 @@ impl EnvKind {
     /// Observation length (Gymnasium v5 defaults).
     pub fn obs_dim(self) -> usize {
         self.spec().obs_dim
+    }
+
+    /// Length of the state vector: qpos then qvel (nq + nv).
+    pub fn state_dim(self) -> usize {
+        self.spec().nq + self.spec().nv
+    }
+
+    /// The observation as named ranges, in order, for ABI 1.1's layout.
+    pub fn obs_layout(self) -> Vec<maple_env_abi::export::ObsRangeDef> {
+        let mut start = 0;
+        self.spec()
+            .obs_layout
+            .iter()
+            .map(|&(name, len)| {
+                let r = maple_env_abi::export::ObsRangeDef {
+                    name: name.to_string(),
+                    start,
+                    len,
+                };
+                start += len;
+                r
+            })
+            .collect()
     }
 
     /// Action bounds (the actuators' ctrlrange; checked against the model by a test).
