@@ -164,7 +164,8 @@ fn options_reach_the_plugin() {
     // Declared key=value options (ABI 1.1) are refused by the host before any create.
     let e = r
         .factory_with_options("PointGoal-v0", Some("turbo=1"), None)
-        .unwrap_err()
+        .err()
+        .unwrap()
         .to_string();
     assert!(
         e.contains("PointGoal-v0") && e.contains("unknown option `turbo` (known: work (integer"),
@@ -172,7 +173,8 @@ fn options_reach_the_plugin() {
     );
     let e = r
         .factory_with_options("PointGoal-v0", Some("work=-1"), None)
-        .unwrap_err()
+        .err()
+        .unwrap()
         .to_string();
     assert!(e.contains("option work=\"-1\": expected integer in [0, "), "{e}");
     // Normalised: spaces dropped, the plugin sees `work=3`.
