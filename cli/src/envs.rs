@@ -188,7 +188,11 @@ fn details(e: &EnvEntry) -> String {
         e.plugin_name,
         e.abi
     );
-    let _ = writeln!(out, "  steps        {} (the host truncates there)", s.max_episode_steps);
+    let _ = writeln!(
+        out,
+        "  steps        {} (the host truncates there)",
+        s.max_episode_steps
+    );
     let _ = writeln!(out, "  observation  {} values", s.obs_dim);
     for r in &e.info.obs_layout {
         let _ = writeln!(out, "    [{}..{})  {}", r.start, r.start + r.len, r.name);
@@ -198,7 +202,12 @@ fn details(e: &EnvEntry) -> String {
     }
     let _ = writeln!(out, "  action       {} values", s.act_dim);
     for i in 0..s.act_dim {
-        let _ = writeln!(out, "    [{i}]  [{}, {}]", fmt(s.act_low[i]), fmt(s.act_high[i]));
+        let _ = writeln!(
+            out,
+            "    [{i}]  [{}, {}]",
+            fmt(s.act_low[i]),
+            fmt(s.act_high[i])
+        );
     }
     let _ = writeln!(out, "  task params  {}", s.task_params.len());
     for (p, u) in s.task_params.iter().zip(&e.info.task_param_units) {
@@ -253,9 +262,9 @@ fn parse_task(text: &str, spec: &maple_core::env::EnvSpec) -> anyhow::Result<Vec
     let mut task: Vec<f64> = spec.task_params.iter().map(|p| p.default_value).collect();
     let mut seen = Vec::new();
     for item in items {
-        let (k, v) = item
-            .split_once('=')
-            .ok_or_else(|| anyhow::anyhow!("--task: `{item}` is not name=value (do not mix the two forms)"))?;
+        let (k, v) = item.split_once('=').ok_or_else(|| {
+            anyhow::anyhow!("--task: `{item}` is not name=value (do not mix the two forms)")
+        })?;
         let k = k.trim();
         let i = spec
             .task_params
@@ -266,7 +275,11 @@ fn parse_task(text: &str, spec: &maple_core::env::EnvSpec) -> anyhow::Result<Vec
                 anyhow::anyhow!(
                     "--task: {} has no task parameter `{k}` (it has: {})",
                     spec.id,
-                    if names.is_empty() { "none".into() } else { names.join(", ") }
+                    if names.is_empty() {
+                        "none".into()
+                    } else {
+                        names.join(", ")
+                    }
                 )
             })?;
         anyhow::ensure!(!seen.contains(&i), "--task: `{k}` is given twice");

@@ -17,8 +17,8 @@ mod plots;
 mod plugins;
 mod progress;
 mod reuse;
-mod scaffold;
 mod run_folder;
+mod scaffold;
 mod train;
 
 /// Short examples of each job, shown by `maple --help`.

@@ -51,12 +51,24 @@ const CARGO_TEMPLATE: &str = include_str!("../templates/plugin/Cargo.toml");
 const LIB_TEMPLATE: &str = include_str!("../templates/plugin/lib.rs");
 /// The ABI crate, file by file, as this binary was built with it.
 const ABI_CRATE: [(&str, &str); 6] = [
-    ("Cargo.toml", include_str!("../../env_plugins/abi/Cargo.toml")),
+    (
+        "Cargo.toml",
+        include_str!("../../env_plugins/abi/Cargo.toml"),
+    ),
     ("README.md", include_str!("../../env_plugins/abi/README.md")),
     ("include/maple_env.h", HEADER),
-    ("src/lib.rs", include_str!("../../env_plugins/abi/src/lib.rs")),
-    ("src/export.rs", include_str!("../../env_plugins/abi/src/export.rs")),
-    ("src/rng.rs", include_str!("../../env_plugins/abi/src/rng.rs")),
+    (
+        "src/lib.rs",
+        include_str!("../../env_plugins/abi/src/lib.rs"),
+    ),
+    (
+        "src/export.rs",
+        include_str!("../../env_plugins/abi/src/export.rs"),
+    ),
+    (
+        "src/rng.rs",
+        include_str!("../../env_plugins/abi/src/rng.rs"),
+    ),
 ];
 
 pub fn run(c: PluginCommand) -> anyhow::Result<ExitCode> {
@@ -136,7 +148,10 @@ fn new(a: NewArgs) -> anyhow::Result<ExitCode> {
             write(&dir.join(format!("{name}.c")), &fill(C_TEMPLATE, &vars))?;
             write(&dir.join("maple_env.h"), HEADER)?;
             let build = format!("cc -O2 -shared -fPIC -I . {name}.c -lm -o {lib}");
-            write(&dir.join("README.md"), &readme(name, &id, &build, &format!("./{lib}"), a.lang))?;
+            write(
+                &dir.join("README.md"),
+                &readme(name, &id, &build, &format!("./{lib}"), a.lang),
+            )?;
             (build, format!("./{lib}"))
         }
         Lang::Rust => {
@@ -144,7 +159,10 @@ fn new(a: NewArgs) -> anyhow::Result<ExitCode> {
                 Some(p) => {
                     let p = std::path::absolute(p).unwrap_or_else(|_| p.clone());
                     if !p.join("Cargo.toml").is_file() {
-                        bail!("--abi-path {}: no Cargo.toml there (point it at the maple-env-abi folder)", p.display());
+                        bail!(
+                            "--abi-path {}: no Cargo.toml there (point it at the maple-env-abi folder)",
+                            p.display()
+                        );
                     }
                     (p.display().to_string(), "An existing copy (--abi-path).")
                 }
@@ -174,7 +192,10 @@ fn new(a: NewArgs) -> anyhow::Result<ExitCode> {
             write(&dir.join(".gitignore"), "/target\n")?;
             let build = "cargo build --release".to_string();
             let path = format!("target/release/{lib}");
-            write(&dir.join("README.md"), &readme(name, &id, &build, &path, a.lang))?;
+            write(
+                &dir.join("README.md"),
+                &readme(name, &id, &build, &path, a.lang),
+            )?;
             (build, path)
         }
     };

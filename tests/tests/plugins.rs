@@ -127,10 +127,7 @@ fn check_json_is_a_report() {
     let checks = report["checks"].as_array().expect("checks");
     assert!(checks.len() >= 10);
     // The toy envs implement all of ABI 1.1: every check is exercised and passes.
-    assert!(
-        checks.iter().all(|c| c["status"] == "pass"),
-        "{checks:#?}"
-    );
+    assert!(checks.iter().all(|c| c["status"] == "pass"), "{checks:#?}");
 }
 
 #[test]
@@ -345,7 +342,10 @@ fn list_shows_units_state_and_options_and_one_env_in_detail() {
     let (out, stdout, stderr) = run(maple(&["envs", "list"]));
     assert!(out.status.success(), "{stderr}");
     assert!(stdout.contains("goal_angle [0, 6.2832] 0 rad"), "{stdout}");
-    assert!(stdout.contains("length [0.5, 1.5] 1 m; mass [0.5, 1.5] 1 kg"), "{stdout}");
+    assert!(
+        stdout.contains("length [0.5, 1.5] 1 m; mass [0.5, 1.5] 1 kg"),
+        "{stdout}"
+    );
     for col in ["STATE", "OPTIONS", "ABI"] {
         assert!(stdout.contains(col), "{stdout}");
     }
@@ -375,19 +375,41 @@ fn check_takes_options_and_a_task_and_reports_skips() {
         &[],
     );
     let (out, stdout, stderr) = run(maple(&[
-        "envs", "check", "CPointMass-v0", "--plugin", p(&lib),
-        "--options", "damping=1.5", "--task", "goal_y=-0.5",
+        "envs",
+        "check",
+        "CPointMass-v0",
+        "--plugin",
+        p(&lib),
+        "--options",
+        "damping=1.5",
+        "--task",
+        "goal_y=-0.5",
     ]));
     assert!(out.status.success(), "{stdout}\n{stderr}");
-    assert!(!stdout.contains("SKIP"), "the C example exercises every check:\n{stdout}");
+    assert!(
+        !stdout.contains("SKIP"),
+        "the C example exercises every check:\n{stdout}"
+    );
     assert!(stdout.contains("PASS set_state_then_step"), "{stdout}");
-    assert!(stdout.contains("created and reset") && stdout.contains("all 18 checks passed"), "{stdout}");
+    assert!(
+        stdout.contains("created and reset") && stdout.contains("all 18 checks passed"),
+        "{stdout}"
+    );
     // Bad options and tasks are refused before any check runs, naming the problem.
     for (args, needle) in [
-        (vec!["--options", "damping=9"], "option damping=\"9\": expected real in [0, 5]"),
+        (
+            vec!["--options", "damping=9"],
+            "option damping=\"9\": expected real in [0, 5]",
+        ),
         (vec!["--options", "speed=1"], "unknown option `speed`"),
-        (vec!["--task", "goal_z=1"], "has no task parameter `goal_z` (it has: goal_x, goal_y)"),
-        (vec!["--task", "goal_x=3"], "`goal_x` = 3 is outside [-1, 1]"),
+        (
+            vec!["--task", "goal_z=1"],
+            "has no task parameter `goal_z` (it has: goal_x, goal_y)",
+        ),
+        (
+            vec!["--task", "goal_x=3"],
+            "`goal_x` = 3 is outside [-1, 1]",
+        ),
     ] {
         let mut all = vec!["envs", "check", "CPointMass-v0", "--plugin", p(&lib)];
         all.extend(args);
@@ -408,7 +430,13 @@ fn check_takes_options_and_a_task_and_reports_skips() {
         .status()
         .expect("run cc");
     assert!(st.success());
-    let (out, stdout, stderr) = run(maple(&["envs", "check", "CPointMass10-v0", "--plugin", p(&old)]));
+    let (out, stdout, stderr) = run(maple(&[
+        "envs",
+        "check",
+        "CPointMass10-v0",
+        "--plugin",
+        p(&old),
+    ]));
     assert!(out.status.success(), "{stdout}\n{stderr}");
     assert!(stdout.contains("SKIP state_round_trip"), "{stdout}");
     assert!(stdout.contains("13 checks passed, 5 skipped"), "{stdout}");

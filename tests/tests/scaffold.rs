@@ -28,12 +28,21 @@ fn the_c_scaffold_builds_with_its_build_line_and_passes_the_checker() {
     let tmp = temp_dir();
     let dir = tmp.path().join("cart_line");
     let (out, stdout, stderr) = run(maple(&[
-        "plugin", "new", "cart_line", "--lang", "c", "--dir", p(&dir),
+        "plugin",
+        "new",
+        "cart_line",
+        "--lang",
+        "c",
+        "--dir",
+        p(&dir),
     ]));
     assert!(out.status.success(), "{stderr}");
     assert!(stdout.contains("CartLine-v0"), "{stdout}");
     let source = std::fs::read_to_string(dir.join("cart_line.c")).expect("the C file");
-    assert!(source.contains("FILL IN"), "the places to fill in are marked");
+    assert!(
+        source.contains("FILL IN"),
+        "the places to fill in are marked"
+    );
     // The build line printed in the file's header, as a user would copy it.
     let line = source
         .lines()
@@ -52,7 +61,13 @@ fn the_c_scaffold_builds_with_its_build_line_and_passes_the_checker() {
 
     // A second run into the same, now non-empty, folder is refused.
     let (out, _, stderr) = run(maple(&[
-        "plugin", "new", "cart_line", "--lang", "c", "--dir", p(&dir),
+        "plugin",
+        "new",
+        "cart_line",
+        "--lang",
+        "c",
+        "--dir",
+        p(&dir),
     ]));
     assert_eq!(out.status.code(), Some(1), "{stderr}");
     assert!(stderr.contains("is not an empty folder"), "{stderr}");
@@ -66,7 +81,13 @@ fn the_rust_scaffold_builds_offline_on_its_copy_of_the_abi_crate_and_passes_the_
     let tmp = temp_dir();
     let dir = tmp.path().join("ball");
     let (out, _, stderr) = run(maple(&[
-        "plugin", "new", "ball", "--lang", "rust", "--dir", p(&dir),
+        "plugin",
+        "new",
+        "ball",
+        "--lang",
+        "rust",
+        "--dir",
+        p(&dir),
     ]));
     assert!(out.status.success(), "{stderr}");
     assert!(dir.join("maple-env-abi/include/maple_env.h").is_file());
@@ -87,6 +108,9 @@ fn the_rust_scaffold_builds_offline_on_its_copy_of_the_abi_crate_and_passes_the_
     );
     assert_checks_pass(
         "Ball-v0",
-        &target.join(format!("debug/libmaple_env_ball{}", std::env::consts::DLL_SUFFIX)),
+        &target.join(format!(
+            "debug/libmaple_env_ball{}",
+            std::env::consts::DLL_SUFFIX
+        )),
     );
 }

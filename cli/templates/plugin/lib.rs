@@ -50,14 +50,25 @@ impl Plugin for ThePlugin {
             max_episode_steps: 200,
             state_dim: 2,
             obs_layout: vec![
-                ObsRangeDef { name: "x".into(), start: 0, len: 1 },
-                ObsRangeDef { name: "v".into(), start: 1, len: 1 },
+                ObsRangeDef {
+                    name: "x".into(),
+                    start: 0,
+                    len: 1,
+                },
+                ObsRangeDef {
+                    name: "v".into(),
+                    start: 1,
+                    len: 1,
+                },
             ],
             options_format: OptionsFormat::KeyValue,
             options: vec![OptionDef {
                 key: "friction".into(),
                 description: "velocity damping (default 0.1)".into(),
-                ty: OptionType::Real { low: 0.0, high: 2.0 },
+                ty: OptionType::Real {
+                    low: 0.0,
+                    high: 2.0,
+                },
             }],
         }]
     }
@@ -87,7 +98,11 @@ impl Plugin for ThePlugin {
                         PluginError::invalid(format!("{ID}: friction={value} is not a number"))
                     })?
                 }
-                other => return Err(PluginError::invalid(format!("{ID}: unknown option `{other}`"))),
+                other => {
+                    return Err(PluginError::invalid(format!(
+                        "{ID}: unknown option `{other}`"
+                    )));
+                }
             }
         }
         Ok(Box::new(Env {

@@ -551,7 +551,8 @@ fn check_options(def: &EnvDef, options: &str) -> Result<(), PluginError> {
                     }
                     OptionType::Bool => v == "true" || v == "false",
                     OptionType::String => {
-                        !v.is_empty() && !v.contains(|c: char| c == ',' || c == '=' || c.is_whitespace())
+                        !v.is_empty()
+                            && !v.contains(|c: char| c == ',' || c == '=' || c.is_whitespace())
                     }
                 };
                 if !ok {
@@ -658,7 +659,12 @@ pub unsafe fn get_state_impl(env: *const MapleEnv, state: *mut f64, len: u32) ->
 ///
 /// # Safety
 /// `env` from `create`; `state` holds `len` values, `obs` obs_dim.
-pub unsafe fn set_state_impl(env: *mut MapleEnv, state: *const f64, len: u32, obs: *mut f64) -> i32 {
+pub unsafe fn set_state_impl(
+    env: *mut MapleEnv,
+    state: *const f64,
+    len: u32,
+    obs: *mut f64,
+) -> i32 {
     // SAFETY: `env` was produced by create_impl and is used by one thread at a time.
     let inst = unsafe { &mut *env.cast::<Instance>() };
     if inst.state_dim == 0 || len as usize != inst.state_dim || state.is_null() {

@@ -121,7 +121,10 @@ fn rust_layout_matches_the_c_header() {
             obs_ranges, task_param_units, options }
     };
     // `type` is a Rust keyword: its offset is checked by hand.
-    rust.insert("MapleOptionDecl.type".into(), offset_of!(MapleOptionDecl, r#type) as i64);
+    rust.insert(
+        "MapleOptionDecl.type".into(),
+        offset_of!(MapleOptionDecl, r#type) as i64,
+    );
     for (k, v) in [
         ("MAPLE_ENV_ABI_MAJOR", ABI_MAJOR as i64),
         ("MAPLE_ENV_ABI_MINOR", ABI_MINOR as i64),

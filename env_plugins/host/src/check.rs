@@ -200,7 +200,10 @@ struct Checker<'a> {
 impl Checker<'_> {
     /// The task of the episode checks: `--task`, else the declared defaults.
     fn task(&self) -> Vec<f64> {
-        self.config.task.clone().unwrap_or_else(|| defaults(self.spec))
+        self.config
+            .task
+            .clone()
+            .unwrap_or_else(|| defaults(self.spec))
     }
 
     fn make(&self) -> Result<Box<dyn Env>, String> {
@@ -672,7 +675,9 @@ impl Checker<'_> {
             for v in bad {
                 let opt = format!("{}={v}", o.key);
                 if info.normalise_options(&opt).is_ok() {
-                    return Err(format!("the host accepted option {opt} outside its declaration"));
+                    return Err(format!(
+                        "the host accepted option {opt} outside its declaration"
+                    ));
                 }
             }
         }
@@ -723,7 +728,10 @@ impl Checker<'_> {
         let mut actions = self.random_actions(seed);
         for t in 0..self.episode_limit().min(5) {
             actions(t, &mut act);
-            if a.step(&act, &mut obs, &mut []).map_err(|e| format!("step {t}: {e}"))?.done() {
+            if a.step(&act, &mut obs, &mut [])
+                .map_err(|e| format!("step {t}: {e}"))?
+                .done()
+            {
                 break;
             }
         }
@@ -733,21 +741,25 @@ impl Checker<'_> {
         let mut obs_b = vec![f64::NAN; self.spec.obs_dim];
         b.reset(seed.wrapping_add(1), &mut obs_b)
             .map_err(|e| format!("reset: {e}"))?;
-        b.set_state(&s, &mut obs_b).map_err(|e| format!("set_state: {e}"))?;
+        b.set_state(&s, &mut obs_b)
+            .map_err(|e| format!("set_state: {e}"))?;
         if bits(&obs_b) != bits(&obs) {
             return Err(format!(
                 "the observation after set_state {obs_b:?} differs from the one of that state {obs:?}"
             ));
         }
         let mut back = vec![f64::NAN; n];
-        b.get_state(&mut back).map_err(|e| format!("get_state after set_state: {e}"))?;
+        b.get_state(&mut back)
+            .map_err(|e| format!("get_state after set_state: {e}"))?;
         if bits(&back) != bits(&s) {
             return Err(format!("set_state({s:?}) then get_state gave {back:?}"));
         }
         if b.get_state(&mut vec![0.0; n + 1]).is_ok() {
             return Err("get_state with a buffer of state_dim + 1 values was accepted".into());
         }
-        pass(format!("{n} values round-trip bit for bit, with the observation"))
+        pass(format!(
+            "{n} values round-trip bit for bit, with the observation"
+        ))
     }
 
     /// reset(seed) then steps, against another instance reset with another
@@ -764,13 +776,15 @@ impl Checker<'_> {
         let mut obs = vec![f64::NAN; self.spec.obs_dim];
         a.reset(seed, &mut obs).map_err(|e| format!("reset: {e}"))?;
         let mut s0 = vec![f64::NAN; n];
-        a.get_state(&mut s0).map_err(|e| format!("get_state: {e}"))?;
+        a.get_state(&mut s0)
+            .map_err(|e| format!("get_state: {e}"))?;
         let reference = self.steps_from(&mut a, &obs, limit, seed)?;
         let mut b = self.make_host()?;
         let mut obs_b = vec![f64::NAN; self.spec.obs_dim];
         b.reset(seed.wrapping_add(7), &mut obs_b)
             .map_err(|e| format!("reset: {e}"))?;
-        b.set_state(&s0, &mut obs_b).map_err(|e| format!("set_state: {e}"))?;
+        b.set_state(&s0, &mut obs_b)
+            .map_err(|e| format!("set_state: {e}"))?;
         let continued = self.steps_from(&mut b, &obs_b, limit, seed)?;
         if continued != reference {
             return Err(format!(

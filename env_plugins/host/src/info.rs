@@ -174,18 +174,14 @@ fn check_value(decl: &OptionDecl, v: &str) -> Result<(), String> {
     if ok {
         Ok(())
     } else {
-        Err(format!(
-            "option {}={v:?}: expected {}",
-            decl.key, decl.kind
-        ))
+        Err(format!("option {}={v:?}: expected {}", decl.key, decl.kind))
     }
 }
 
 /// True for a key the header allows: `[A-Za-z0-9_.-]+`.
 pub(crate) fn valid_key(k: &str) -> bool {
     !k.is_empty()
-        && k
-            .chars()
+        && k.chars()
             .all(|c| c.is_ascii_alphanumeric() || matches!(c, '_' | '.' | '-'))
 }
 
@@ -234,7 +230,11 @@ mod tests {
     fn key_value_options_are_refused_naming_the_key() {
         let i = kv();
         let e = |s: &str| i.normalise_options(s).unwrap_err();
-        assert!(e("speed=1").contains("unknown option `speed`"), "{}", e("speed=1"));
+        assert!(
+            e("speed=1").contains("unknown option `speed`"),
+            "{}",
+            e("speed=1")
+        );
         assert!(e("gain=1,gain=2").contains("`gain` is given twice"));
         assert!(e("gain=3").contains("expected real in [0, 2]"));
         assert!(e("gain=NaN").contains("gain"));
@@ -249,7 +249,11 @@ mod tests {
             options_format: OptionsFormat::None,
             ..EnvInfo::abi_1_0(0)
         };
-        assert!(none.normalise_options("a=1").unwrap_err().contains("takes no options"));
+        assert!(
+            none.normalise_options("a=1")
+                .unwrap_err()
+                .contains("takes no options")
+        );
         let opaque = EnvInfo::abi_1_0(0);
         assert_eq!(
             opaque.normalise_options("{\"x\": 1}").unwrap().as_deref(),

@@ -12,9 +12,9 @@ use maple_core::env::{EnvSpec, TaskParamSpec};
 use maple_env_abi::{
     ABI_MAJOR, CreateFn, DestroyFn, ENTRY_SYMBOL, EntryFn, GetStateFn, LastErrorFn,
     MAPLE_OPTION_BOOL, MAPLE_OPTION_INT, MAPLE_OPTION_REAL, MAPLE_OPTION_STRING,
-    MAPLE_OPTIONS_KEY_VALUE, MAPLE_OPTIONS_NONE, MAPLE_OPTIONS_OPAQUE, MapleEnvDesc,
-    MapleEnvInfo, MapleEnvPlugin, MapleObsRange, MapleOptionDecl, MapleTaskParam, ResetFn,
-    SetStateFn, StepFn, TABLE_SIZE_1_0,
+    MAPLE_OPTIONS_KEY_VALUE, MAPLE_OPTIONS_NONE, MAPLE_OPTIONS_OPAQUE, MapleEnvDesc, MapleEnvInfo,
+    MapleEnvPlugin, MapleObsRange, MapleOptionDecl, MapleTaskParam, ResetFn, SetStateFn, StepFn,
+    TABLE_SIZE_1_0,
 };
 use std::collections::HashSet;
 use std::ffi::{CStr, c_char};
@@ -91,7 +91,10 @@ impl LoadedPlugin {
     }
     /// The ABI version the host reads the table as: `1.0` or `1.1`.
     pub fn abi(&self) -> String {
-        format!("{ABI_MAJOR}.{}", self.abi_minor.min(maple_env_abi::ABI_MINOR))
+        format!(
+            "{ABI_MAJOR}.{}",
+            self.abi_minor.min(maple_env_abi::ABI_MINOR)
+        )
     }
 
     /// Opens `path`, checks the table and every env declaration, and copies
@@ -175,13 +178,7 @@ impl LoadedPlugin {
         let n = if minor >= 1 { full } else { TABLE_SIZE_1_0 };
         // SAFETY: major is ours and table_size >= n, so n bytes are readable;
         // the destination is a local of `full >= n` bytes.
-        unsafe {
-            std::ptr::copy_nonoverlapping(
-                table.cast::<u8>(),
-                (&raw mut t).cast::<u8>(),
-                n,
-            )
-        };
+        unsafe { std::ptr::copy_nonoverlapping(table.cast::<u8>(), (&raw mut t).cast::<u8>(), n) };
         check_table(&t).map_err(bad)?;
         let fns = PluginFns {
             // The four `ok_or` cannot fail: check_table refused null pointers.
@@ -259,7 +256,11 @@ impl LoadedPlugin {
 fn check_info_sizes(t: &MapleEnvPlugin) -> Result<(), String> {
     for (what, declared, ours) in [
         ("env_info_size", t.env_info_size, size_of::<MapleEnvInfo>()),
-        ("obs_range_size", t.obs_range_size, size_of::<MapleObsRange>()),
+        (
+            "obs_range_size",
+            t.obs_range_size,
+            size_of::<MapleObsRange>(),
+        ),
         (
             "option_decl_size",
             t.option_decl_size,
@@ -318,10 +319,7 @@ unsafe fn read_info(r: &MapleEnvInfo, spec: &EnvSpec) -> Result<EnvInfo, String>
             .iter()
             .find(|r| start < r.start + r.len && r.start < start + len)
         {
-            return Err(format!(
-                "obs ranges `{name}` and `{}` overlap",
-                other.name
-            ));
+            return Err(format!("obs ranges `{name}` and `{}` overlap", other.name));
         }
         obs_layout.push(ObsRange { name, start, len });
     }
@@ -352,7 +350,11 @@ unsafe fn read_info(r: &MapleEnvInfo, spec: &EnvSpec) -> Result<EnvInfo, String>
         MAPLE_OPTIONS_NONE => OptionsFormat::None,
         MAPLE_OPTIONS_OPAQUE => OptionsFormat::Opaque,
         MAPLE_OPTIONS_KEY_VALUE => OptionsFormat::KeyValue,
-        other => return Err(format!("options_format {other} is not a MAPLE_OPTIONS_* value")),
+        other => {
+            return Err(format!(
+                "options_format {other} is not a MAPLE_OPTIONS_* value"
+            ));
+        }
     };
     if r.n_options > 0 && options_format != OptionsFormat::KeyValue {
         return Err(format!(
@@ -394,7 +396,11 @@ unsafe fn read_info(r: &MapleEnvInfo, spec: &EnvSpec) -> Result<EnvInfo, String>
                     o.low, o.high
                 ));
             }
-            other => return Err(format!("option `{key}`: type {other} is not a MAPLE_OPTION_* value")),
+            other => {
+                return Err(format!(
+                    "option `{key}`: type {other} is not a MAPLE_OPTION_* value"
+                ));
+            }
         };
         options.push(OptionDecl {
             key,

@@ -176,7 +176,10 @@ fn options_reach_the_plugin() {
         .err()
         .unwrap()
         .to_string();
-    assert!(e.contains("option work=\"-1\": expected integer in [0, "), "{e}");
+    assert!(
+        e.contains("option work=\"-1\": expected integer in [0, "),
+        "{e}"
+    );
     // Normalised: spaces dropped, the plugin sees `work=3`.
     let f = r
         .host_factory("PointGoal-v0", Some(" work = 3 ,"), None)
@@ -188,7 +191,10 @@ fn options_reach_the_plugin() {
 fn toy_envs_pass_the_conformance_checker() {
     let r = toy();
     for id in ["PointGoal-v0", "Pendulum-v0"] {
-        let report = check_env(&r.host_factory(id, None, None).unwrap(), &CheckConfig::default());
+        let report = check_env(
+            &r.host_factory(id, None, None).unwrap(),
+            &CheckConfig::default(),
+        );
         assert!(report.passed(), "{report:#?}");
         // Every ABI 1.1 check is exercised on the toy envs (none skipped).
         assert_eq!(report.skipped().count(), 0, "{report:#?}");
@@ -227,13 +233,20 @@ fn the_c_example_loads_and_passes() {
     let f = r.host_factory("CPointMass-v0", None, None).unwrap();
     let report = check_env(&f, &CheckConfig::default());
     assert!(report.passed(), "{report:#?}");
-    assert_eq!(report.skipped().count(), 0, "the C example implements all of 1.1: {report:#?}");
+    assert_eq!(
+        report.skipped().count(),
+        0,
+        "the C example implements all of 1.1: {report:#?}"
+    );
     assert_eq!(r.plugins()[0].path(), lib);
     assert_eq!(r.plugins()[0].abi(), "1.1");
     let info = f.info();
     assert_eq!(info.state_dim, 4);
     assert_eq!(info.obs_name(2).as_deref(), Some("vx"));
-    assert_eq!(info.task_param_units, [Some("m".to_string()), Some("m".to_string())]);
+    assert_eq!(
+        info.task_param_units,
+        [Some("m".to_string()), Some("m".to_string())]
+    );
     // Its key=value options reach it and change the MDP; bad ones are refused by the host.
     let damped = r
         .host_factory("CPointMass-v0", Some("damping=5, ctrl_cost=0"), None)
@@ -246,7 +259,10 @@ fn the_c_example_loads_and_passes() {
         .host_factory("CPointMass-v0", Some("damping=6"), None)
         .unwrap_err()
         .to_string();
-    assert!(e.contains("option damping=\"6\": expected real in [0, 5]"), "{e}");
+    assert!(
+        e.contains("option damping=\"6\": expected real in [0, 5]"),
+        "{e}"
+    );
     let report = check_env(&damped, &CheckConfig::default());
     assert!(report.passed(), "{report:#?}");
 }
@@ -278,7 +294,13 @@ fn a_1_0_plugin_still_loads_and_runs() {
     let skipped: Vec<&str> = report.skipped().map(|c| c.name).collect();
     assert_eq!(
         skipped,
-        ["obs_layout", "task_param_units", "options_declared", "state_round_trip", "set_state_then_step"]
+        [
+            "obs_layout",
+            "task_param_units",
+            "options_declared",
+            "state_round_trip",
+            "set_state_then_step"
+        ]
     );
     // State access is refused by the host, not passed to the plugin.
     let mut env = f.make_host_env(&[1.0, 0.0]).unwrap();
@@ -297,7 +319,11 @@ fn a_1_0_plugin_still_loads_and_runs() {
     let r11 = Registry::discover_in(None, Some(dir11.path().as_os_str()), &[]).unwrap();
     let a = episode(&mut *f.make(&[0.3, -0.4]).unwrap(), 5, &[0.2, 0.7]).0;
     let b = episode(
-        &mut *r11.factory("CPointMass-v0").unwrap().make(&[0.3, -0.4]).unwrap(),
+        &mut *r11
+            .factory("CPointMass-v0")
+            .unwrap()
+            .make(&[0.3, -0.4])
+            .unwrap(),
         5,
         &[0.2, 0.7],
     )
@@ -318,16 +344,24 @@ fn the_host_enforces_the_episode_rules_before_the_plugin_sees_a_call() {
     assert!(msg(env.set_state(&state, &mut obs).unwrap_err()).contains("without an episode"));
     env.reset(4, &mut obs).unwrap();
     // Wrong lengths and NaN are refused.
-    assert!(msg(env.step(&[0.0, 0.0], &mut obs, &mut []).unwrap_err()).contains("action buffer has 2 values, the env declares 1"));
+    assert!(
+        msg(env.step(&[0.0, 0.0], &mut obs, &mut []).unwrap_err())
+            .contains("action buffer has 2 values, the env declares 1")
+    );
     assert!(msg(env.get_state(&mut [0.0; 3]).unwrap_err()).contains("state buffer has 3 values"));
-    assert!(msg(env.set_state(&[f64::NAN, 0.0], &mut obs).unwrap_err()).contains("state[0] = NaN is not finite"));
+    assert!(
+        msg(env.set_state(&[f64::NAN, 0.0], &mut obs).unwrap_err())
+            .contains("state[0] = NaN is not finite")
+    );
     // The host truncates at the limit; a step after it is refused with the step count.
     let mut n = 0;
     while !env.step(&[0.1], &mut obs, &mut []).unwrap().done() {
         n += 1;
     }
     assert_eq!(n + 1, 200);
-    assert!(msg(env.step(&[0.1], &mut obs, &mut []).unwrap_err()).contains("after the episode ended"));
+    assert!(
+        msg(env.step(&[0.1], &mut obs, &mut []).unwrap_err()).contains("after the episode ended")
+    );
     // The state can still be read; set_state continues the episode (Gymnasium keeps the
     // TimeLimit count, so the next step is truncated again).
     env.get_state(&mut state).unwrap();
@@ -340,8 +374,13 @@ fn the_host_enforces_the_episode_rules_before_the_plugin_sees_a_call() {
     let e = msg(env.set_state(&[0.0, 100.0], &mut obs).unwrap_err());
     assert!(e.contains("theta_dot 100 is outside"), "{e}");
     // Options with a NUL are refused before create.
-    let e = r.host_factory("PointGoal-v0", Some("work=1\0"), None).unwrap_err();
-    assert!(matches!(e, HostError::OptionsNul { .. } | HostError::Options { .. }), "{e}");
+    let e = r
+        .host_factory("PointGoal-v0", Some("work=1\0"), None)
+        .unwrap_err();
+    assert!(
+        matches!(e, HostError::OptionsNul { .. } | HostError::Options { .. }),
+        "{e}"
+    );
 }
 
 #[test]
@@ -354,7 +393,11 @@ fn the_checker_reports_skip_for_what_it_cannot_exercise() {
         ..CheckConfig::default()
     };
     let report = check_env(&f, &config);
-    let t = report.checks.iter().find(|c| c.name == "truncation_at_limit").unwrap();
+    let t = report
+        .checks
+        .iter()
+        .find(|c| c.name == "truncation_at_limit")
+        .unwrap();
     assert_eq!(t.status, maple_env_host::Status::Skip, "{t:?}");
     assert!(report.passed(), "a skip is not a failure");
     // --task: the episodes run on the given task.
@@ -421,7 +464,10 @@ fn every_broken_table_is_refused_with_a_precise_message() {
             "OPTION_FORMAT",
             "options_format 7 is not a MAPLE_OPTIONS_* value",
         ),
-        ("OPTION_BOUNDS", "option `gain`: bounds [2, 1] are not finite"),
+        (
+            "OPTION_BOUNDS",
+            "option `gain`: bounds [2, 1] are not finite",
+        ),
         ("INFO_SIZE", info_size.as_str()),
     ];
     for (variant, problem) in cases {

@@ -47,7 +47,14 @@ pub fn env_def(kind: EnvKind) -> EnvDef {
                 // Every default of the table is given explicitly.
                 default_value: p.default.unwrap_or(p.low),
                 // The default parameters are hinge-joint limits in the model file's angle unit.
-                unit: Some(if kind.angle_in_degrees() { "deg" } else { "rad" }.into()),
+                unit: Some(
+                    if kind.angle_in_degrees() {
+                        "deg"
+                    } else {
+                        "rad"
+                    }
+                    .into(),
+                ),
             })
             .collect(),
         reward_terms: kind.reward_terms().iter().map(|s| s.to_string()).collect(),

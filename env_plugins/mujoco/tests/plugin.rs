@@ -18,9 +18,19 @@ fn declared_specs_match_the_compiled_models() {
         let mut obs = vec![0.0; kind.obs_dim()];
         env.observe(&mut obs).expect("observe fits obs_dim");
         // The state vector is qpos then qvel; the layout names every observation element.
-        assert_eq!(kind.state_dim(), m.nq() as usize + m.nv() as usize, "{}", kind.id());
+        assert_eq!(
+            kind.state_dim(),
+            m.nq() as usize + m.nv() as usize,
+            "{}",
+            kind.id()
+        );
         let layout = kind.obs_layout();
-        assert_eq!(layout.iter().map(|r| r.len).sum::<usize>(), kind.obs_dim(), "{}", kind.id());
+        assert_eq!(
+            layout.iter().map(|r| r.len).sum::<usize>(),
+            kind.obs_dim(),
+            "{}",
+            kind.id()
+        );
         // Every default task parameter names a limited joint whose model value it is
         // (except Ant, whose model value -30° lies outside MAPLE's interval).
         for p in kind.default_task_params() {

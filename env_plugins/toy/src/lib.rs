@@ -24,7 +24,9 @@ pub use pendulum::Pendulum;
 pub use point_goal::PointGoal;
 pub use rng::SplitMix64;
 
-use maple_env_abi::export::{EnvDef, OptionDef, OptionType, OptionsFormat, Plugin, PluginEnv, PluginError};
+use maple_env_abi::export::{
+    EnvDef, OptionDef, OptionType, OptionsFormat, Plugin, PluginEnv, PluginError,
+};
 
 /// Both toy envs take declared `key=value` options (ABI 1.1), so the host
 /// validates them before `create`.
@@ -34,7 +36,8 @@ pub(crate) const OPTIONS_FORMAT: OptionsFormat = OptionsFormat::KeyValue;
 pub(crate) fn options() -> Vec<OptionDef> {
     vec![OptionDef {
         key: "work".into(),
-        description: "iterations of dummy arithmetic per step (benchmarks); the MDP is unchanged".into(),
+        description: "iterations of dummy arithmetic per step (benchmarks); the MDP is unchanged"
+            .into(),
         ty: OptionType::Int {
             low: 0,
             high: 1_000_000_000,

@@ -54,8 +54,16 @@ impl PointGoal {
             // The state is the position, which is also the observation.
             state_dim: 2,
             obs_layout: vec![
-                ObsRangeDef { name: "x".into(), start: 0, len: 1 },
-                ObsRangeDef { name: "y".into(), start: 1, len: 1 },
+                ObsRangeDef {
+                    name: "x".into(),
+                    start: 0,
+                    len: 1,
+                },
+                ObsRangeDef {
+                    name: "y".into(),
+                    start: 1,
+                    len: 1,
+                },
             ],
             options_format: crate::OPTIONS_FORMAT,
             options: crate::options(),
