@@ -251,7 +251,16 @@ mod tests {
         ];
         for t in [C_TEMPLATE, CARGO_TEMPLATE, LIB_TEMPLATE] {
             let out = fill(t, &vars);
-            assert!(!out.contains("{{"), "unfilled placeholder in:\n{out}");
+            // A placeholder is `{{UPPER_CASE}}` (C initialisers also open with `{{`).
+            let left = out.match_indices("{{").any(|(i, _)| {
+                let rest = &out[i + 2..];
+                let word: String = rest
+                    .chars()
+                    .take_while(|c| c.is_ascii_uppercase() || *c == '_')
+                    .collect();
+                !word.is_empty() && rest[word.len()..].starts_with("}}")
+            });
+            assert!(!left, "unfilled placeholder in:\n{out}");
             assert!(t.contains("FILL IN") || t == CARGO_TEMPLATE);
         }
     }
