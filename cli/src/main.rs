@@ -37,6 +37,7 @@ mod progress;
 mod reuse;
 mod run_folder;
 mod run_lock;
+mod scaffold;
 mod stdout;
 mod train;
 
@@ -106,6 +107,9 @@ enum Command {
     /// The paper's experiments (Q1-Q4) over optimizers and seeds, resumable.
     #[command(subcommand)]
     Experiment(experiment::ExperimentCommand),
+    /// Start an env plugin project (`maple plugin new NAME --lang c|rust`).
+    #[command(subcommand)]
+    Plugin(scaffold::PluginCommand),
 }
 
 fn main() -> ExitCode {
@@ -125,6 +129,7 @@ fn main() -> ExitCode {
         Some(Command::Finetune(a)) => finetune::run(a),
         Some(Command::Bench(c)) => bench::run(c),
         Some(Command::Experiment(c)) => experiment::run(c),
+        Some(Command::Plugin(c)) => scaffold::run(c),
     };
     match result {
         Ok(code) => code,
