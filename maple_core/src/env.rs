@@ -68,6 +68,10 @@ pub enum EnvError {
     Plugin(String),
     #[error("unknown env `{0}`")]
     UnknownEnv(String),
+    /// A batch could not be run where its runner sends it (an MPI rank died,
+    /// hung past the timeout or answered with an error); names the rank.
+    #[error("distributed episodes: {0}")]
+    Distributed(String),
 }
 
 /// One env instance for one task. Used by one thread at a time.
@@ -91,4 +95,10 @@ pub trait EnvFactory: Send + Sync {
     fn spec(&self) -> &EnvSpec;
     /// A new instance for task parameters `task` (in the spec's order).
     fn make(&self, task: &[f64]) -> Result<Box<dyn Env>, EnvError>;
+    /// Where the episodes of this factory's task sets run (`None`: on the
+    /// current rayon pool). The `maple` binary's MPI build returns its runner
+    /// here, so every task set made from the factory runs distributed.
+    fn runner(&self) -> Option<std::sync::Arc<dyn crate::runner::EpisodeRunner>> {
+        None
+    }
 }

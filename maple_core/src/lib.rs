@@ -14,6 +14,7 @@ pub mod maple;
 pub mod policy;
 pub mod problem;
 pub mod rollout;
+pub mod runner;
 pub mod search;
 pub mod seed;
 pub mod task;

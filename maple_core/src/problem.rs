@@ -18,10 +18,10 @@
 //! slots a single-task batch no longer runs its episodes one after another.
 
 use crate::policy::{ObsNormalizer, Policy, RunningStats};
-use crate::rollout::{Actions, Batch, Episode, EpisodeOutcome, EpisodeSpec, TaskSet, run_episode};
+use crate::rollout::{Batch, Episode, EpisodeOutcome, TaskSet};
+use crate::runner::{ActionMode, Candidate, EpisodeBatch, EpisodeJob};
 use crate::search::{Counts, Objective, Problem, SearchError, TrajectorySource};
 use crate::seed;
-use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 use std::sync::Arc;
 
@@ -181,17 +181,13 @@ impl PolicyProblem {
         let (m, e) = (self.tasks.len(), self.config.episodes_per_task);
         let per_candidate = m * e;
         let outs = self.run_many(
-            candidates.len() * per_candidate,
-            |k| {
+            candidates,
+            (0..candidates.len() * per_candidate).map(|k| {
                 let (c, r) = (k / per_candidate, k % per_candidate);
-                (
-                    r / e,
-                    candidates[c].as_slice(),
-                    seed::derive(call_seed, "episode", r as u64),
-                )
-            },
+                (c, r / e, seed::derive(call_seed, "episode", r as u64))
+            }),
             normalizer,
-            Actions::Deterministic,
+            ActionMode::Deterministic,
             false,
             collect_stats,
         )?;
@@ -229,44 +225,44 @@ impl PolicyProblem {
         }
     }
 
-    fn run_many<'p>(
+    /// One batch through the task set's runner: job `k` is candidate `c` on
+    /// task `j` with seed `s` for the `k`-th `(c, j, s)` of `jobs`; results in job order.
+    fn run_many(
         &self,
-        n: usize,
-        per: impl Fn(usize) -> (usize, &'p [f64], u64) + Sync,
+        candidates: &[Vec<f64>],
+        jobs: impl Iterator<Item = (usize, usize, u64)>,
         normalizer: &ObsNormalizer,
-        actions: Actions<'_>,
+        actions: ActionMode,
         record: bool,
         collect_stats: bool,
     ) -> Result<Vec<(EpisodeOutcome, Option<Episode>)>, SearchError> {
-        let tasks = &self.tasks;
-        let policy = &self.policy;
-        let outs = (0..n)
-            .into_par_iter()
-            .map(|k| {
-                let (j, params, s) = per(k);
-                tasks.with_env(j, |env| {
-                    let mut ep = record.then(|| Episode {
-                        task: j,
-                        ..Episode::default()
-                    });
-                    let out = run_episode(
-                        env,
-                        EpisodeSpec {
-                            policy,
-                            params,
-                            normalizer,
-                            feature: &tasks.tasks()[j].feature,
-                            seed: s,
-                            actions,
-                            collect_stats,
-                        },
-                        ep.as_mut(),
-                    )?;
-                    Ok((out, ep))
+        let batch = EpisodeBatch {
+            candidates: candidates
+                .iter()
+                .map(|params| Candidate {
+                    policy: self.policy.clone(),
+                    params: params.clone(),
+                    normalizer: 0,
                 })
-            })
-            .collect::<Result<Vec<_>, _>>()?;
-        Ok(outs)
+                .collect(),
+            normalizers: vec![normalizer.clone()],
+            jobs: jobs
+                .map(|(c, j, s)| EpisodeJob {
+                    candidate: c as u32,
+                    task: j as u32,
+                    seed: s,
+                })
+                .collect(),
+            actions,
+            record,
+            collect_stats,
+        };
+        Ok(self
+            .tasks
+            .run(&batch)?
+            .into_iter()
+            .map(|r| (r.outcome, r.episode))
+            .collect())
     }
 }
 
@@ -350,21 +346,24 @@ impl TrajectorySource for PolicyProblem {
             episodes: Vec::new(),
         };
         let mut round = 0u64;
+        let candidates = [params.to_vec()];
         // Rounds of m·r episodes in parallel until enough steps. Episode k of
         // round t is task ⌊k / r⌋ with seed index t·m·r + k (for r = 1 the rule
         // of one episode per task per round).
         while batch.steps() < min_steps.max(1) {
             let outs = self.run_many(
-                per_round,
-                |k| {
+                &candidates,
+                (0..per_round).map(|k| {
                     (
+                        0,
                         k / r,
-                        params,
                         seed::derive(call_seed, "episode", round * per_round as u64 + k as u64),
                     )
-                },
+                }),
                 &self.state.normalizer,
-                Actions::Gaussian { log_std },
+                ActionMode::Gaussian {
+                    log_std: log_std.to_vec(),
+                },
                 true,
                 self.config.normalize_obs,
             )?;
@@ -380,10 +379,10 @@ impl TrajectorySource for PolicyProblem {
         let call_seed = self.next_call_seed("report");
         let m = self.tasks.len();
         let outs = self.run_many(
-            m,
-            |j| (j, params, seed::derive(call_seed, "episode", j as u64)),
+            &[params.to_vec()],
+            (0..m).map(|j| (0, j, seed::derive(call_seed, "episode", j as u64))),
             &self.state.normalizer,
-            Actions::Deterministic,
+            ActionMode::Deterministic,
             false,
             false,
         )?;

@@ -7,6 +7,9 @@
 
 use crate::env::{Env, EnvError, EnvFactory};
 use crate::policy::{ObsNormalizer, Policy, RunningStats};
+use crate::runner::{
+    ActionMode, Candidate, EpisodeBatch, EpisodeJob, EpisodeResult, EpisodeRunner, runner_for,
+};
 use crate::seed::{self};
 use rand_distr::{Distribution, StandardNormal};
 use serde::{Deserialize, Serialize};
@@ -26,17 +29,42 @@ pub struct TaskSet {
     factory: Arc<dyn EnvFactory>,
     tasks: Vec<Task>,
     pools: Vec<Mutex<Vec<Box<dyn Env>>>>,
+    runner: Arc<dyn EpisodeRunner>,
 }
 
 impl TaskSet {
-    /// Tasks over `factory`'s env.
+    /// Tasks over `factory`'s env; batches run where the factory says
+    /// ([`crate::env::EnvFactory::runner`], default the rayon pool).
     pub fn new(factory: Arc<dyn EnvFactory>, tasks: Vec<Task>) -> Self {
         let pools = tasks.iter().map(|_| Mutex::new(Vec::new())).collect();
+        let runner = runner_for(&factory);
         Self {
             factory,
             tasks,
             pools,
+            runner,
         }
+    }
+
+    /// The same tasks, batches run by `runner` (env pools start empty).
+    pub fn with_runner(mut self, runner: Arc<dyn EpisodeRunner>) -> Self {
+        self.runner = runner;
+        self
+    }
+
+    /// Every job of `batch`, results in job order, run where this set's runner runs them.
+    pub fn run(&self, batch: &EpisodeBatch) -> Result<Vec<EpisodeResult>, EnvError> {
+        batch.check(self.len())?;
+        let out = self.runner.run(self, batch)?;
+        if out.len() != batch.jobs.len() {
+            return Err(EnvError::Distributed(format!(
+                "runner {} returned {} results for {} episodes",
+                self.runner.name(),
+                out.len(),
+                batch.jobs.len()
+            )));
+        }
+        Ok(out)
     }
 
     /// The env factory.
@@ -95,7 +123,7 @@ pub enum Actions<'a> {
 }
 
 /// What an episode returned.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct EpisodeOutcome {
     /// Undiscounted return.
     pub ret: f64,
@@ -106,7 +134,7 @@ pub struct EpisodeOutcome {
 }
 
 /// A recorded episode for gradient methods. Inputs are normalised and joined with the feature.
-#[derive(Debug, Clone, Default, PartialEq)]
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
 pub struct Episode {
     /// Index of the task in its task set.
     pub task: usize,
@@ -249,44 +277,67 @@ pub fn run_episode(
 
 /// Deterministic returns of one policy on every task of `tasks`, `episodes`
 /// each, seeds `(seed, "eval", task · episodes + e)`; the mean per task.
-/// Runs in parallel over (task, episode). Returns the per-task means and the
-/// number of env steps taken.
+/// One batch over (task, episode). Returns the per-task means and the
+/// number of env steps taken. The features are the tasks' own.
 pub fn evaluate_on_tasks(
     tasks: &TaskSet,
     policy: &Policy,
     params: &[f64],
     normalizer: &ObsNormalizer,
-    features: &[Vec<f64>],
     episodes: usize,
     seed: u64,
 ) -> Result<(Vec<f64>, u64), EnvError> {
-    use rayon::prelude::*;
-    let n = tasks.len() * episodes;
-    let outs: Vec<EpisodeOutcome> = (0..n)
-        .into_par_iter()
-        .map(|k| {
-            let j = k / episodes;
-            tasks.with_env(j, |env| {
-                run_episode(
-                    env,
-                    EpisodeSpec {
-                        policy,
-                        params,
-                        normalizer,
-                        feature: &features[j],
-                        seed: seed::derive(seed, "eval", k as u64),
-                        actions: Actions::Deterministic,
-                        collect_stats: false,
-                    },
-                    None,
-                )
+    let mut per = evaluate_many_on_tasks(tasks, &[(policy, params, normalizer)], episodes, seed)?;
+    Ok(per.pop().unwrap_or_default())
+}
+
+/// [`evaluate_on_tasks`] for several policies in one batch: every policy on
+/// every task, `episodes` each, the same seeds `(seed, "eval", task · episodes + e)`
+/// for every policy. One entry per policy: the per-task means and the env steps.
+pub fn evaluate_many_on_tasks(
+    tasks: &TaskSet,
+    policies: &[(&Policy, &[f64], &ObsNormalizer)],
+    episodes: usize,
+    seed: u64,
+) -> Result<Vec<(Vec<f64>, u64)>, EnvError> {
+    let per_policy = tasks.len() * episodes;
+    let batch = EpisodeBatch {
+        candidates: policies
+            .iter()
+            .enumerate()
+            .map(|(i, (policy, params, _))| Candidate {
+                policy: (*policy).clone(),
+                params: params.to_vec(),
+                normalizer: i,
             })
+            .collect(),
+        normalizers: policies.iter().map(|(_, _, n)| (*n).clone()).collect(),
+        jobs: (0..policies.len() * per_policy)
+            .map(|i| {
+                let (p, k) = (i / per_policy, i % per_policy);
+                let j = k / episodes;
+                EpisodeJob {
+                    candidate: p as u32,
+                    task: j as u32,
+                    seed: seed::derive(seed, "eval", k as u64),
+                }
+            })
+            .collect(),
+        actions: ActionMode::Deterministic,
+        record: false,
+        collect_stats: false,
+    };
+    let outs = tasks.run(&batch)?;
+    Ok(outs
+        .chunks(per_policy.max(1))
+        .take(policies.len())
+        .map(|per| {
+            let steps = per.iter().map(|r| r.outcome.steps).sum();
+            let means = per
+                .chunks(episodes.max(1))
+                .map(|c| c.iter().map(|r| r.outcome.ret).sum::<f64>() / episodes as f64)
+                .collect();
+            (means, steps)
         })
-        .collect::<Result<_, _>>()?;
-    let steps = outs.iter().map(|o| o.steps).sum();
-    let means = outs
-        .chunks(episodes)
-        .map(|c| c.iter().map(|o| o.ret).sum::<f64>() / episodes as f64)
-        .collect();
-    Ok((means, steps))
+        .collect())
 }

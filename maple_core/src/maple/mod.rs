@@ -457,14 +457,12 @@ impl<'a> Trainer<'a> {
                 Method::Lstm | Method::Untrained => (0..m).collect(),
                 _ => grouping.members(p_idx),
             };
-            let feats: Vec<Vec<f64>> = members.iter().map(|&i| features[i].clone()).collect();
             let set = tasks::subset(&factory, &train, &features, &members);
             let (rets, steps) = evaluate_on_tasks(
                 &set,
                 &policy.policy,
                 &policy.params,
                 &policy.normalizer,
-                &feats,
                 cfg.eval_episodes,
                 seed::derive(cfg.seed, "train-eval", 0),
             )?;

@@ -11,9 +11,9 @@ use super::reward_matrix::RewardMatrix;
 use super::{MapleError, Method};
 use crate::artifact::MetaPolicy;
 use crate::env::EnvFactory;
-use crate::rollout::{Task, TaskSet, evaluate_on_tasks};
+use crate::rollout::{Task, TaskSet};
+use crate::runner::{ActionMode, Candidate, EpisodeBatch, EpisodeJob};
 use crate::seed;
-use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 use std::sync::Arc;
 
@@ -95,41 +95,67 @@ pub fn reuse(
         Method::Single => meta.distribution.normalize(&tasks[i]),
         _ => features[i].clone(),
     };
-    // Every test task in parallel, collected in order (results do not depend on threads).
-    let scored: Vec<(ReuseResult, u64)> = (0..tasks.len())
-        .into_par_iter()
-        .map(|i| -> Result<(ReuseResult, u64), MapleError> {
+    // Ψ for every test task, then one batch: task i runs its group's policy
+    // `episodes` times, seeds `(("test-episode", i), "eval", e)`; results in order.
+    let groups: Vec<usize> = (0..tasks.len())
+        .map(|i| -> Result<usize, MapleError> {
             let g = psi.predict(&key(i))?;
-            let p = meta.policies.get(g).ok_or_else(|| {
-                MapleError::Grouping(format!("group {g} has no policy in the meta-policy file"))
-            })?;
-            let one = TaskSet::new(
-                set.factory().clone(),
-                vec![Task {
-                    params: tasks[i].clone(),
-                    feature: features[i].clone(),
-                }],
-            );
-            let (rets, s) = evaluate_on_tasks(
-                &one,
-                &p.policy,
-                &p.params,
-                &p.normalizer,
-                &features[i..=i],
-                episodes,
-                seed::derive(seed, "test-episode", i as u64),
-            )?;
-            Ok((
-                ReuseResult {
-                    params: tasks[i].clone(),
-                    group: g,
-                    ret: rets[0],
-                },
-                s,
-            ))
+            if g >= meta.policies.len() {
+                return Err(MapleError::Grouping(format!(
+                    "group {g} has no policy in the meta-policy file"
+                )));
+            }
+            Ok(g)
         })
         .collect::<Result<_, _>>()?;
-    steps += scored.iter().map(|(_, s)| s).sum::<u64>();
-    let results = scored.into_iter().map(|(r, _)| r).collect();
+    let featured = TaskSet::new(
+        set.factory().clone(),
+        tasks
+            .iter()
+            .zip(&features)
+            .map(|(t, f)| Task {
+                params: t.clone(),
+                feature: f.clone(),
+            })
+            .collect(),
+    );
+    let batch = EpisodeBatch {
+        candidates: meta
+            .policies
+            .iter()
+            .enumerate()
+            .map(|(g, p)| Candidate {
+                policy: p.policy.clone(),
+                params: p.params.clone(),
+                normalizer: g,
+            })
+            .collect(),
+        normalizers: meta.policies.iter().map(|p| p.normalizer.clone()).collect(),
+        jobs: (0..tasks.len() * episodes)
+            .map(|k| {
+                let (i, e) = (k / episodes, k % episodes);
+                EpisodeJob {
+                    candidate: groups[i] as u32,
+                    task: i as u32,
+                    seed: seed::derive(seed::derive(seed, "test-episode", i as u64), "eval", e as u64),
+                }
+            })
+            .collect(),
+        actions: ActionMode::Deterministic,
+        record: false,
+        collect_stats: false,
+    };
+    let outs = featured.run(&batch)?;
+    steps += outs.iter().map(|r| r.outcome.steps).sum::<u64>();
+    let results = outs
+        .chunks(episodes.max(1))
+        .zip(groups)
+        .enumerate()
+        .map(|(i, (per, g))| ReuseResult {
+            params: tasks[i].clone(),
+            group: g,
+            ret: per.iter().map(|r| r.outcome.ret).sum::<f64>() / episodes as f64,
+        })
+        .collect();
     Ok((results, steps))
 }

@@ -9,8 +9,7 @@
 
 use crate::artifact::TrainedPolicy;
 use crate::env::EnvError;
-use crate::rollout::{TaskSet, evaluate_on_tasks};
-use rayon::prelude::*;
+use crate::rollout::{TaskSet, evaluate_many_on_tasks};
 use serde::{Deserialize, Serialize};
 
 /// `returns[i][j]`: return of prototype j on task i (the raw reward matrix).
@@ -33,30 +32,20 @@ pub fn normalize(v: &[f64]) -> Vec<f64> {
 
 impl RewardMatrix {
     /// Evaluate every prototype on every task of `tasks`: m² × `episodes`
-    /// episodes in parallel. Episode seeds depend on the task and episode only
+    /// episodes in one batch. Episode seeds depend on the task and episode only
     /// (`(seed, "eval", i · episodes + e)`), so every prototype meets the same
-    /// initial states on a task.
+    /// initial states on a task. The features are the task set's (none for prototypes).
     pub fn evaluate(
         tasks: &TaskSet,
         prototypes: &[TrainedPolicy],
         episodes: usize,
         seed: u64,
     ) -> Result<Self, EnvError> {
-        let no_feature = vec![Vec::new(); tasks.len()];
-        let per_proto: Vec<(Vec<f64>, u64)> = prototypes
-            .par_iter()
-            .map(|p| {
-                evaluate_on_tasks(
-                    tasks,
-                    &p.policy,
-                    &p.params,
-                    &p.normalizer,
-                    &no_feature,
-                    episodes,
-                    seed,
-                )
-            })
-            .collect::<Result<_, _>>()?;
+        let policies: Vec<_> = prototypes
+            .iter()
+            .map(|p| (&p.policy, p.params.as_slice(), &p.normalizer))
+            .collect();
+        let per_proto = evaluate_many_on_tasks(tasks, &policies, episodes, seed)?;
         let m = tasks.len();
         let returns = (0..m)
             .map(|i| per_proto.iter().map(|(r, _)| r[i]).collect())
