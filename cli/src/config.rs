@@ -349,8 +349,18 @@ impl RunConfig {
 
     /// The env factory, with the user-defined distribution passed to the plugin.
     pub fn factory(&self, registry: &Registry) -> anyhow::Result<Arc<dyn EnvFactory>> {
+        let source = |options: Option<String>, spec_override: Option<EnvSpec>| {
+            crate::distributed::EnvSource {
+                id: self.env.clone(),
+                options,
+                spec_override,
+            }
+        };
         match &self.task_params {
-            None => Ok(registry.factory(&self.env)?),
+            None => Ok(crate::distributed::attach(
+                registry.factory(&self.env)?,
+                source(None, None),
+            )),
             Some(entries) => {
                 let base = registry.factory(&self.env)?.spec().clone();
                 let spec = EnvSpec {
@@ -366,7 +376,13 @@ impl RunConfig {
                     ..base
                 };
                 let options = serde_json::json!({ "task_params": entries }).to_string();
-                Ok(registry.factory_with_options(&self.env, Some(&options), Some(spec))?)
+                let factory =
+                    registry.factory_with_options(&self.env, Some(&options), Some(spec.clone()))?;
+                // Worker ranks rebuild the same factory from the same inputs.
+                Ok(crate::distributed::attach(
+                    factory,
+                    source(Some(options), Some(spec)),
+                ))
             }
         }
     }

@@ -10,6 +10,7 @@ mod bench_learning;
 mod bench_optimizers;
 mod config;
 mod csv_file;
+mod distributed;
 mod envs;
 mod experiment;
 mod optimizers;
@@ -88,6 +89,19 @@ fn main() -> ExitCode {
         Ok(cli) => cli,
         Err(e) => e.exit(),
     };
+    // Under mpirun/srun (feature `mpi`): every rank but 0 serves batches of
+    // episodes and runs no command (docs/CLUSTER.md).
+    let cluster = match distributed::Cluster::start() {
+        Ok(c) => c,
+        Err(e) => {
+            eprintln!("error: {e:#}");
+            return ExitCode::FAILURE;
+        }
+    };
+    if cluster.is_worker() {
+        cluster.serve(&plugin_args(&matches));
+        return ExitCode::SUCCESS;
+    }
     let result = match cli.command {
         None => train::run(cli.train.with_sources(&matches)),
         Some(Command::Envs(c)) => envs::run(c),
@@ -99,6 +113,7 @@ fn main() -> ExitCode {
         Some(Command::Bench(c)) => bench::run(c),
         Some(Command::Experiment(c)) => experiment::run(c),
     };
+    cluster.finish();
     match result {
         Ok(code) => code,
         Err(e) => {
@@ -116,4 +131,20 @@ fn main() -> ExitCode {
             ExitCode::FAILURE
         }
     }
+}
+
+/// The `--plugin` paths of whichever (sub)command was given: what a worker rank loads.
+fn plugin_args(matches: &clap::ArgMatches) -> plugins::PluginArgs {
+    let mut m = matches;
+    let mut found = Vec::new();
+    loop {
+        if let Ok(Some(paths)) = m.try_get_many::<std::path::PathBuf>("plugins") {
+            found = paths.cloned().collect();
+        }
+        match m.subcommand() {
+            Some((_, sub)) => m = sub,
+            None => break,
+        }
+    }
+    plugins::PluginArgs { plugins: found }
 }

@@ -1,0 +1,436 @@
+//! The MPI side: start-up, rank 0's runner, the workers' serve loop, shut-down.
+//!
+//! Rank 0 splits a batch of n episodes into contiguous ranges, range r =
+//! [r·n/R, (r+1)·n/R) for R ranks, sends ranges 1..R out, runs range 0 on its
+//! own rayon pool, then gathers the other ranges and concatenates them in rank
+//! order, which is episode order. Waiting is polling with short sleeps
+//! (`MPI_Improbe`/`MPI_Test`), never a blocking call, so an idle rank does not
+//! spin a core and a silent rank is noticed: when rank r has not taken its
+//! batch or answered within the timeout (`MAPLE_MPI_TIMEOUT_SECS`, default
+//! [`DEFAULT_TIMEOUT_SECS`]), rank 0 prints an error naming rank r and aborts
+//! the job (`MPI_Abort`). A rank that dies is reported by the launcher at once
+//! (OpenMPI: "mpirun noticed that process rank r … exited on signal …"). Rank 0
+//! writes checkpoints atomically between iterations, never during a batch, so
+//! the last one is whole either way.
+//!
+//! MPI is process-wide by nature (one `MPI_Init` per process), so the cluster's
+//! size and settings live in one `OnceLock`, set once by [`Cluster::start`].
+
+use super::EnvSource;
+use super::wire::{self, BatchMsg, BatchMsgRef, ResultMsg, TAG_BATCH, TAG_RESULT, TAG_STOP};
+use maple_core::env::{Env, EnvError, EnvFactory, EnvSpec};
+use maple_core::rollout::{Task, TaskSet};
+use maple_core::runner::{EpisodeBatch, EpisodeResult, EpisodeRunner, run_local};
+use mpi::Threading;
+use mpi::point_to_point::{Destination, MatchedReceiveVec, Source};
+use mpi::topology::{Communicator, SimpleCommunicator};
+use std::collections::HashMap;
+use std::io::Write as _;
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::{Arc, Mutex, OnceLock};
+use std::time::{Duration, Instant};
+
+/// Seconds rank 0 waits for a rank to take its batch and to answer.
+pub const DEFAULT_TIMEOUT_SECS: f64 = 600.0;
+
+/// Settings of the job, fixed at start-up (rank 0 only).
+#[derive(Debug)]
+struct Job {
+    size: usize,
+    timeout: Duration,
+    /// Batch log (`MAPLE_MPI_STATS=FILE`): one CSV line per distributed batch.
+    stats: Option<Mutex<std::fs::File>>,
+}
+
+static JOB: OnceLock<Job> = OnceLock::new();
+/// One distributed batch at a time (MPI_THREAD_SERIALIZED); a batch started
+/// while another is in flight on another thread runs locally (same bits).
+static IN_FLIGHT: Mutex<()> = Mutex::new(());
+static BATCH_ID: AtomicU64 = AtomicU64::new(0);
+
+/// This process's place in the job; dropping it finalises MPI.
+pub struct Cluster {
+    universe: Option<mpi::environment::Universe>,
+    rank: usize,
+    size: usize,
+}
+
+impl Cluster {
+    /// Initialise MPI when a launcher started this process (else a cluster of one
+    /// that never touches MPI). Reads `MAPLE_MPI_TIMEOUT_SECS` and `MAPLE_MPI_STATS`.
+    pub fn start() -> anyhow::Result<Cluster> {
+        if super::launched_size().is_none() {
+            return Ok(Cluster {
+                universe: None,
+                rank: 0,
+                size: 1,
+            });
+        }
+        let timeout = match std::env::var("MAPLE_MPI_TIMEOUT_SECS") {
+            Err(_) => DEFAULT_TIMEOUT_SECS,
+            Ok(s) => match s.trim().parse::<f64>() {
+                Ok(t) if t > 0.0 && t <= 1e6 => t,
+                _ => anyhow::bail!(
+                    "MAPLE_MPI_TIMEOUT_SECS must be a number of seconds in (0, 1000000], got `{s}`"
+                ),
+            },
+        };
+        let (universe, level) = mpi::initialize_with_threading(Threading::Serialized)
+            .ok_or_else(|| anyhow::anyhow!("MPI was already initialised"))?;
+        let world = universe.world();
+        let (rank, size) = (world.rank() as usize, world.size() as usize);
+        if level < Threading::Serialized && size > 1 {
+            anyhow::bail!("this MPI library offers thread level {level:?}; maple needs Serialized");
+        }
+        if rank == 0 && size > 1 {
+            let stats = match std::env::var_os("MAPLE_MPI_STATS") {
+                None => None,
+                Some(p) => {
+                    let mut f = std::fs::File::create(&p).map_err(|e| {
+                        anyhow::anyhow!("cannot create MAPLE_MPI_STATS file {}: {e}", p.to_string_lossy())
+                    })?;
+                    writeln!(
+                        f,
+                        "ranks,threads,episodes,steps,bytes_out,bytes_in,send_us,local_us,gather_us,total_us"
+                    )?;
+                    Some(Mutex::new(f))
+                }
+            };
+            let _ = JOB.set(Job {
+                size,
+                timeout: Duration::from_secs_f64(timeout),
+                stats,
+            });
+        }
+        Ok(Cluster {
+            universe: Some(universe),
+            rank,
+            size,
+        })
+    }
+
+    /// True on every rank but 0: serve batches instead of running the command.
+    pub fn is_worker(&self) -> bool {
+        self.rank != 0
+    }
+
+    /// A worker's life: load the plugins, serve batches until rank 0 says stop.
+    /// Writes nothing anywhere; errors go back to rank 0 in the answers.
+    pub fn serve(self, plugins: &crate::plugins::PluginArgs) {
+        let registry = crate::plugins::registry(plugins).map_err(|e| format!("{e:#}"));
+        let mut worker = Worker {
+            rank: self.rank,
+            registry,
+            factories: HashMap::new(),
+            sets: HashMap::new(),
+            pools: HashMap::new(),
+        };
+        let world = SimpleCommunicator::world();
+        let root = world.process_at_rank(0);
+        let mut wait = Backoff::new();
+        loop {
+            let Some(probed) = root.immediate_matched_probe() else {
+                wait.pause();
+                continue;
+            };
+            wait.reset();
+            let (bytes, status) = probed.matched_receive_vec::<u8>();
+            if status.tag() == TAG_STOP {
+                break;
+            }
+            if status.tag() != TAG_BATCH {
+                continue;
+            }
+            let reply = worker.answer(&bytes);
+            let bytes = wire::encode(&reply).unwrap_or_else(|e| {
+                wire::encode(&ResultMsg {
+                    id: reply.id,
+                    results: Err(e),
+                })
+                .unwrap_or_default()
+            });
+            send_polling(&world, 0, &bytes, TAG_RESULT, None);
+        }
+        drop(self);
+    }
+
+    /// Rank 0 at the end of the command: tell every worker to stop (then MPI is
+    /// finalised when the cluster drops).
+    pub fn finish(self) {
+        if self.universe.is_some() && self.rank == 0 {
+            let world = SimpleCommunicator::world();
+            for r in 1..self.size {
+                world.process_at_rank(r as i32).send_with_tag(&[0u8; 0][..], TAG_STOP);
+            }
+        }
+        drop(self);
+    }
+}
+
+/// `factory` with batches spread over the ranks when this is rank 0 of several.
+pub fn attach_runner(factory: Arc<dyn EnvFactory>, source: EnvSource) -> Arc<dyn EnvFactory> {
+    if JOB.get().is_none() {
+        return factory;
+    }
+    let runner: Arc<dyn EpisodeRunner> = Arc::new(MpiRunner { source });
+    Arc::new(Distributed {
+        inner: factory,
+        runner,
+    })
+}
+
+/// An env factory whose task sets run their batches on the MPI ranks.
+struct Distributed {
+    inner: Arc<dyn EnvFactory>,
+    runner: Arc<dyn EpisodeRunner>,
+}
+
+impl EnvFactory for Distributed {
+    fn spec(&self) -> &EnvSpec {
+        self.inner.spec()
+    }
+    fn make(&self, task: &[f64]) -> Result<Box<dyn Env>, EnvError> {
+        self.inner.make(task)
+    }
+    fn runner(&self) -> Option<Arc<dyn EpisodeRunner>> {
+        Some(self.runner.clone())
+    }
+}
+
+/// Rank 0's runner for one env source.
+struct MpiRunner {
+    source: EnvSource,
+}
+
+impl EpisodeRunner for MpiRunner {
+    fn name(&self) -> String {
+        format!("mpi:{}", JOB.get().map_or(1, |j| j.size))
+    }
+
+    fn run(&self, tasks: &TaskSet, batch: &EpisodeBatch) -> Result<Vec<EpisodeResult>, EnvError> {
+        let Some(job) = JOB.get() else {
+            return run_local(tasks, batch);
+        };
+        // A poisoned lock only means another batch panicked; the MPI state is unchanged.
+        let Ok(_guard) = IN_FLIGHT.try_lock() else {
+            return run_local(tasks, batch);
+        };
+        let t0 = Instant::now();
+        let n = batch.jobs.len();
+        let r_count = job.size;
+        let range = |r: usize| r * n / r_count..(r + 1) * n / r_count;
+        let id = BATCH_ID.fetch_add(1, Ordering::Relaxed);
+        let threads = rayon::current_num_threads();
+        let world = SimpleCommunicator::world();
+        // Ranges 1..R out; a rank with an empty range gets nothing.
+        let mut bytes_out = 0usize;
+        let mut sent = Vec::new();
+        for r in 1..r_count {
+            if range(r).is_empty() {
+                continue;
+            }
+            let bytes = wire::encode(&BatchMsgRef {
+                id,
+                env: &self.source,
+                threads,
+                tasks: tasks.tasks(),
+                batch: &batch.slice(range(r)),
+            })
+            .map_err(EnvError::Distributed)?;
+            bytes_out += bytes.len();
+            sent.push((r, bytes));
+        }
+        let deadline = t0 + job.timeout;
+        for (r, bytes) in &sent {
+            send_polling(&world, *r, bytes, TAG_BATCH, Some((deadline, job.timeout)));
+        }
+        let t_sent = Instant::now();
+        let mut results = run_local(tasks, &batch.slice(range(0)))?;
+        let t_local = Instant::now();
+        // Gather in rank order: ranges are contiguous, so this is episode order.
+        let mut bytes_in = 0usize;
+        let mut wait = Backoff::new();
+        for (r, _) in &sent {
+            let rank = world.process_at_rank(*r as i32);
+            let (bytes, _) = loop {
+                if let Some(probed) = rank.immediate_matched_probe_with_tag(TAG_RESULT) {
+                    wait.reset();
+                    break probed.matched_receive_vec::<u8>();
+                }
+                if Instant::now() > deadline {
+                    die(*r, "sent no result for its batch", job.timeout);
+                }
+                wait.pause();
+            };
+            bytes_in += bytes.len();
+            let msg: ResultMsg = wire::decode(&bytes, "a batch result").map_err(|e| {
+                EnvError::Distributed(format!("rank {r}: {e}"))
+            })?;
+            let part = msg
+                .results
+                .map_err(|e| EnvError::Distributed(format!("rank {r}: {e}")))?;
+            if msg.id != id {
+                return Err(EnvError::Distributed(format!(
+                    "rank {r} answered batch {} when batch {id} was asked",
+                    msg.id
+                )));
+            }
+            if part.len() != range(*r).len() {
+                return Err(EnvError::Distributed(format!(
+                    "rank {r} returned {} results for {} episodes",
+                    part.len(),
+                    range(*r).len()
+                )));
+            }
+            results.extend(part);
+        }
+        if let Some(f) = &job.stats {
+            let us = |a: Instant, b: Instant| b.duration_since(a).as_micros();
+            let t_end = Instant::now();
+            let steps: u64 = results.iter().map(|r| r.outcome.steps).sum();
+            if let Ok(mut f) = f.lock() {
+                let _ = writeln!(
+                    f,
+                    "{r_count},{threads},{n},{steps},{bytes_out},{bytes_in},{},{},{},{}",
+                    us(t0, t_sent),
+                    us(t_sent, t_local),
+                    us(t_local, t_end),
+                    us(t0, t_end)
+                );
+            }
+        }
+        Ok(results)
+    }
+}
+
+/// End the job because rank `r` stopped answering: the message names the rank
+/// and the timeout, then every rank is stopped.
+fn die(r: usize, what: &str, timeout: Duration) -> ! {
+    eprintln!(
+        "error: MPI rank {r} {what} within {:.0} s: it died or hangs; ending the job \
+         (the last checkpoint is whole: continue with --resume, on any number of ranks; \
+         the timeout is MAPLE_MPI_TIMEOUT_SECS)",
+        timeout.as_secs_f64()
+    );
+    SimpleCommunicator::world().abort(3)
+}
+
+/// Send `bytes` to rank `to`, polling for completion with short sleeps (an
+/// idle wait spins no core); with a deadline, a rank that does not take the
+/// message in time ends the job.
+fn send_polling(
+    world: &SimpleCommunicator,
+    to: usize,
+    bytes: &[u8],
+    tag: i32,
+    deadline: Option<(Instant, Duration)>,
+) {
+    let dest = world.process_at_rank(to as i32);
+    mpi::request::scope(|scope| {
+        let mut req = dest.immediate_send_with_tag(scope, bytes, tag);
+        let mut wait = Backoff::new();
+        loop {
+            match req.test() {
+                Ok(_) => return,
+                Err(r) => req = r,
+            }
+            if let Some((d, timeout)) = deadline
+                && Instant::now() > d
+            {
+                // Aborting inside the scope: the request is never dropped unfinished.
+                die(to, "did not take its batch", timeout);
+            }
+            wait.pause();
+        }
+    });
+}
+
+/// Sleeps that grow from a few µs to [`Backoff::MAX`] while nothing arrives.
+struct Backoff(Duration);
+
+impl Backoff {
+    const MAX: Duration = Duration::from_micros(200);
+    fn new() -> Self {
+        Backoff(Duration::from_micros(2))
+    }
+    fn reset(&mut self) {
+        self.0 = Duration::from_micros(2);
+    }
+    fn pause(&mut self) {
+        std::thread::sleep(self.0);
+        self.0 = (self.0 * 2).min(Self::MAX);
+    }
+}
+
+/// A worker rank's caches: factories by env source, task sets (with their env
+/// pools) by content, rayon pools by size.
+struct Worker {
+    rank: usize,
+    registry: Result<maple_env_host::Registry, String>,
+    factories: HashMap<Vec<u8>, Arc<dyn EnvFactory>>,
+    sets: HashMap<Vec<u8>, Arc<TaskSet>>,
+    pools: HashMap<usize, rayon::ThreadPool>,
+}
+
+impl Worker {
+    /// Task sets kept with their envs; past this the cache starts over.
+    const MAX_SETS: usize = 64;
+    /// Rayon threads a worker starts at most (rank 0 asks for its own count).
+    const MAX_THREADS: usize = 1024;
+
+    fn answer(&mut self, bytes: &[u8]) -> ResultMsg {
+        let msg: BatchMsg = match wire::decode(bytes, "a batch") {
+            Ok(m) => m,
+            Err(e) => {
+                return ResultMsg {
+                    id: u64::MAX,
+                    results: Err(e),
+                };
+            }
+        };
+        let id = msg.id;
+        let results = self.run(msg).map_err(|e| format!("rank {}: {e}", self.rank));
+        ResultMsg { id, results }
+    }
+
+    fn run(&mut self, msg: BatchMsg) -> Result<Vec<EpisodeResult>, String> {
+        let set = self.task_set(&msg.env, msg.tasks)?;
+        let threads = msg.threads.clamp(1, Self::MAX_THREADS);
+        if !self.pools.contains_key(&threads) {
+            let pool = rayon::ThreadPoolBuilder::new()
+                .num_threads(threads)
+                .build()
+                .map_err(|e| format!("cannot start {threads} worker threads: {e}"))?;
+            self.pools.insert(threads, pool);
+        }
+        let pool = &self.pools[&threads];
+        pool.install(|| run_local(&set, &msg.batch))
+            .map_err(|e| e.to_string())
+    }
+
+    fn task_set(&mut self, env: &EnvSource, tasks: Vec<Task>) -> Result<Arc<TaskSet>, String> {
+        let env_key = wire::encode(env)?;
+        let factory = match self.factories.get(&env_key) {
+            Some(f) => f.clone(),
+            None => {
+                let registry = self.registry.as_ref().map_err(Clone::clone)?;
+                let f = registry
+                    .factory_with_options(&env.id, env.options.as_deref(), env.spec_override.clone())
+                    .map_err(|e| e.to_string())?;
+                self.factories.insert(env_key.clone(), f.clone());
+                f
+            }
+        };
+        let mut key = env_key;
+        key.extend(wire::encode(&tasks)?);
+        if let Some(s) = self.sets.get(&key) {
+            return Ok(s.clone());
+        }
+        if self.sets.len() >= Self::MAX_SETS {
+            self.sets.clear();
+        }
+        let set = Arc::new(TaskSet::new(factory, tasks));
+        self.sets.insert(key, set.clone());
+        Ok(set)
+    }
+}
