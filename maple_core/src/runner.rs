@@ -85,9 +85,11 @@ impl EpisodeBatch {
                 self.normalizers.len()
             )));
         }
-        if let Some(j) = self.jobs.iter().find(|j| {
-            j.candidate as usize >= self.candidates.len() || j.task as usize >= n_tasks
-        }) {
+        if let Some(j) = self
+            .jobs
+            .iter()
+            .find(|j| j.candidate as usize >= self.candidates.len() || j.task as usize >= n_tasks)
+        {
             return Err(EnvError::InvalidArgument(format!(
                 "batch job refers to candidate {} of {} / task {} of {n_tasks}",
                 j.candidate,

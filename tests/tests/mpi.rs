@@ -40,11 +40,17 @@ mod with_mpi {
     /// `mpirun -np n maple args…` as root, oversubscribed, unbound (2 cores).
     fn mpirun(n: usize, args: &[&str]) -> Command {
         let mut c = Command::new("mpirun");
-        c.args(["--allow-run-as-root", "--oversubscribe", "--bind-to", "none", "-np"])
-            .arg(n.to_string())
-            .arg(maple_bin())
-            .args(args)
-            .env_remove("MAPLE_PLUGIN_PATH");
+        c.args([
+            "--allow-run-as-root",
+            "--oversubscribe",
+            "--bind-to",
+            "none",
+            "-np",
+        ])
+        .arg(n.to_string())
+        .arg(maple_bin())
+        .args(args)
+        .env_remove("MAPLE_PLUGIN_PATH");
         c
     }
 
@@ -83,9 +89,14 @@ mod with_mpi {
         v.iter().map(String::as_str).collect()
     }
 
-    /// Names whose values are wall-clock measurements (they differ between runs).
+    /// Names whose values are wall-clock measurements (they differ between
+    /// runs), the thread count (a setting that must not change a result) and
+    /// what measures or hashes files holding wall times (log length, meta-policy header).
     fn is_wall_time(key: &str) -> bool {
         let k = key.to_ascii_lowercase();
+        if ["threads", "checksum", "payload_bytes", "log_bytes"].contains(&k.as_str()) {
+            return true;
+        }
         ["wall", "secs", "elapsed", "seconds", "time"]
             .iter()
             .any(|w| k.contains(w))
@@ -117,7 +128,26 @@ mod with_mpi {
                 continue;
             };
             let text = text.replace(here, "<run>");
-            let norm = if name.ends_with(".json") || name.ends_with(".jsonl") {
+            let norm = if name.ends_with(".json") {
+                match serde_json::from_str::<Value>(&text) {
+                    Ok(mut v) => {
+                        strip_json(&mut v);
+                        v.to_string()
+                    }
+                    // meta_policy.json: a header line, then the JSON payload.
+                    Err(_) => text
+                        .lines()
+                        .map(|l| match serde_json::from_str::<Value>(l) {
+                            Ok(mut v) => {
+                                strip_json(&mut v);
+                                v.to_string()
+                            }
+                            Err(_) => l.to_string(),
+                        })
+                        .collect::<Vec<_>>()
+                        .join("\n"),
+                }
+            } else if name.ends_with(".jsonl") {
                 text.lines()
                     .map(|l| match serde_json::from_str::<Value>(l) {
                         Ok(mut v) => {
@@ -159,7 +189,23 @@ mod with_mpi {
             "{what}: the same files"
         );
         for (name, text) in &fa {
-            assert!(text == &fb[name], "{what}: {name} differs");
+            if text != &fb[name] {
+                let at = text
+                    .bytes()
+                    .zip(fb[name].bytes())
+                    .position(|(x, y)| x != y)
+                    .unwrap_or(text.len().min(fb[name].len()));
+                let around = |t: &str| {
+                    t.get(at.saturating_sub(120)..(at + 80).min(t.len()))
+                        .unwrap_or("")
+                        .to_string()
+                };
+                panic!(
+                    "{what}: {name} differs at byte {at}:\n{}\n---\n{}",
+                    around(text),
+                    around(&fb[name])
+                );
+            }
         }
     }
 
@@ -173,14 +219,22 @@ mod with_mpi {
     fn same_bits_at_one_two_and_three_ranks() {
         let tmp = temp_dir();
         let config = checkpoint_config(tmp.path());
-        for (optimizer, layouts) in [("cmaes", &[(2, "2"), (3, "1")][..]), ("trpo", &[(2, "1")][..])] {
+        for (optimizer, layouts) in [
+            ("cmaes", &[(2, "2"), (3, "1")][..]),
+            ("trpo", &[(2, "1")][..]),
+        ] {
             let plain = tmp.path().join(format!("{optimizer}-plain"));
             let (out, _, stderr) = run(maple(&strs(&train_args(&plain, optimizer, "1", &config))));
-            assert!(out.status.success(), "plain {optimizer} run failed: {stderr}");
+            assert!(
+                out.status.success(),
+                "plain {optimizer} run failed: {stderr}"
+            );
             for &(ranks, threads) in layouts {
                 let dir = tmp.path().join(format!("{optimizer}-np{ranks}-t{threads}"));
-                let (out, stdout, stderr) =
-                    run(mpirun(ranks, &strs(&train_args(&dir, optimizer, threads, &config))));
+                let (out, stdout, stderr) = run(mpirun(
+                    ranks,
+                    &strs(&train_args(&dir, optimizer, threads, &config)),
+                ));
                 assert!(
                     out.status.success(),
                     "{optimizer} on {ranks} ranks failed: {stdout}\n{stderr}"
@@ -191,7 +245,11 @@ mod with_mpi {
                     1,
                     "only rank 0 prints: {stdout}"
                 );
-                assert_same_folder(&plain, &dir, &format!("{optimizer}, {ranks} ranks × {threads} threads"));
+                assert_same_folder(
+                    &plain,
+                    &dir,
+                    &format!("{optimizer}, {ranks} ranks × {threads} threads"),
+                );
             }
         }
     }
@@ -236,19 +294,34 @@ mod with_mpi {
             if log.contains("\"run\":\"group-0\"") {
                 break;
             }
-            assert!(child.try_wait().unwrap().is_none(), "the run ended before the fault");
-            assert!(start.elapsed() < Duration::from_secs(120), "the run never reached group training");
+            assert!(
+                child.try_wait().unwrap().is_none(),
+                "the run ended before the fault"
+            );
+            assert!(
+                start.elapsed() < Duration::from_secs(120),
+                "the run never reached group training"
+            );
             std::thread::sleep(Duration::from_millis(5));
         }
         let pid = rank_pid(child.id(), 1).expect("rank 1 is a child of mpirun");
-        let ok = Command::new("kill").args([signal, &pid.to_string()]).status().unwrap();
+        let ok = Command::new("kill")
+            .args([signal, &pid.to_string()])
+            .status()
+            .unwrap();
         assert!(ok.success());
         let hit = Instant::now();
         let out = child.wait_with_output().unwrap();
         if signal == "-STOP" {
-            let _ = Command::new("kill").args(["-KILL", &pid.to_string()]).status();
+            let _ = Command::new("kill")
+                .args(["-KILL", &pid.to_string()])
+                .status();
         }
-        (out.status.success(), String::from_utf8_lossy(&out.stderr).into_owned(), hit.elapsed())
+        (
+            out.status.success(),
+            String::from_utf8_lossy(&out.stderr).into_owned(),
+            hit.elapsed(),
+        )
     }
 
     #[test]
@@ -271,13 +344,19 @@ mod with_mpi {
         let (ok, stderr, took) = fault(2, &args(&hung), &hung, "-STOP");
         assert!(!ok, "the job must fail");
         assert!(stderr.contains("MPI rank 1"), "names the rank: {stderr}");
-        assert!(took < Duration::from_secs(30), "ended {took:?} after the hang (timeout 3 s)");
+        assert!(
+            took < Duration::from_secs(30),
+            "ended {took:?} after the hang (timeout 3 s)"
+        );
         let cp = std::fs::read_to_string(hung.join("checkpoint.json")).unwrap();
         serde_json::from_str::<Value>(&cp).expect("the checkpoint is whole JSON");
         assert!(!hung.join("summary.json").exists());
         // Resumed on 3 ranks: the uninterrupted result.
         let (out, stdout, stderr) = run(mpirun(3, &["train", "--resume", hung.to_str().unwrap()]));
-        assert!(out.status.success(), "resume on 3 ranks failed: {stdout}\n{stderr}");
+        assert!(
+            out.status.success(),
+            "resume on 3 ranks failed: {stdout}\n{stderr}"
+        );
         assert_same_folder(&whole, &hung, "hung at 2 ranks, resumed at 3");
 
         // A killed rank (SIGKILL): the launcher names it; resume without MPI.
@@ -285,7 +364,10 @@ mod with_mpi {
         let (ok, stderr, took) = fault(2, &args(&killed), &killed, "-KILL");
         assert!(!ok, "the job must fail");
         assert!(stderr.contains("rank 1"), "names the rank: {stderr}");
-        assert!(took < Duration::from_secs(30), "ended {took:?} after the kill");
+        assert!(
+            took < Duration::from_secs(30),
+            "ended {took:?} after the kill"
+        );
         let (out, _, stderr) = run(maple(&["train", "--resume", killed.to_str().unwrap()]));
         assert!(out.status.success(), "plain resume failed: {stderr}");
         assert_same_folder(&whole, &killed, "killed at 2 ranks, resumed on 1");

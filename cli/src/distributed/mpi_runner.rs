@@ -87,7 +87,10 @@ impl Cluster {
                 None => None,
                 Some(p) => {
                     let mut f = std::fs::File::create(&p).map_err(|e| {
-                        anyhow::anyhow!("cannot create MAPLE_MPI_STATS file {}: {e}", p.to_string_lossy())
+                        anyhow::anyhow!(
+                            "cannot create MAPLE_MPI_STATS file {}: {e}",
+                            p.to_string_lossy()
+                        )
                     })?;
                     writeln!(
                         f,
@@ -160,7 +163,9 @@ impl Cluster {
         if self.universe.is_some() && self.rank == 0 {
             let world = SimpleCommunicator::world();
             for r in 1..self.size {
-                world.process_at_rank(r as i32).send_with_tag(&[0u8; 0][..], TAG_STOP);
+                world
+                    .process_at_rank(r as i32)
+                    .send_with_tag(&[0u8; 0][..], TAG_STOP);
             }
         }
         drop(self);
@@ -263,9 +268,8 @@ impl EpisodeRunner for MpiRunner {
                 wait.pause();
             };
             bytes_in += bytes.len();
-            let msg: ResultMsg = wire::decode(&bytes, "a batch result").map_err(|e| {
-                EnvError::Distributed(format!("rank {r}: {e}"))
-            })?;
+            let msg: ResultMsg = wire::decode(&bytes, "a batch result")
+                .map_err(|e| EnvError::Distributed(format!("rank {r}: {e}")))?;
             let part = msg
                 .results
                 .map_err(|e| EnvError::Distributed(format!("rank {r}: {e}")))?;
@@ -389,7 +393,9 @@ impl Worker {
             }
         };
         let id = msg.id;
-        let results = self.run(msg).map_err(|e| format!("rank {}: {e}", self.rank));
+        let results = self
+            .run(msg)
+            .map_err(|e| format!("rank {}: {e}", self.rank));
         ResultMsg { id, results }
     }
 
@@ -415,7 +421,11 @@ impl Worker {
             None => {
                 let registry = self.registry.as_ref().map_err(Clone::clone)?;
                 let f = registry
-                    .factory_with_options(&env.id, env.options.as_deref(), env.spec_override.clone())
+                    .factory_with_options(
+                        &env.id,
+                        env.options.as_deref(),
+                        env.spec_override.clone(),
+                    )
                     .map_err(|e| e.to_string())?;
                 self.factories.insert(env_key.clone(), f.clone());
                 f

@@ -52,7 +52,8 @@ pub fn encode<T: Serialize>(value: &T) -> Result<Vec<u8>, String> {
 
 /// Decode from the wire, naming what was expected.
 pub fn decode<'a, T: Deserialize<'a>>(bytes: &'a [u8], what: &str) -> Result<T, String> {
-    postcard::from_bytes(bytes).map_err(|e| format!("cannot decode {what} ({} bytes): {e}", bytes.len()))
+    postcard::from_bytes(bytes)
+        .map_err(|e| format!("cannot decode {what} ({} bytes): {e}", bytes.len()))
 }
 
 #[cfg(test)]

@@ -137,7 +137,11 @@ pub fn reuse(
                 EpisodeJob {
                     candidate: groups[i] as u32,
                     task: i as u32,
-                    seed: seed::derive(seed::derive(seed, "test-episode", i as u64), "eval", e as u64),
+                    seed: seed::derive(
+                        seed::derive(seed, "test-episode", i as u64),
+                        "eval",
+                        e as u64,
+                    ),
                 }
             })
             .collect(),
