@@ -11,9 +11,9 @@ use super::reward_matrix::RewardMatrix;
 use super::{MapleError, Method};
 use crate::artifact::MetaPolicy;
 use crate::env::EnvFactory;
-use crate::rollout::{Task, TaskSet, evaluate_on_tasks};
+use crate::rollout::{Task, TaskSet};
+use crate::runner::{ActionMode, Candidate, EpisodeBatch, EpisodeJob};
 use crate::seed;
-use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 use std::sync::Arc;
 
@@ -136,39 +136,60 @@ pub fn reuse(
     seed: u64,
 ) -> Result<(Vec<ReuseResult>, u64), MapleError> {
     let (assigned, mut steps) = assign(meta, factory.clone(), tasks, seed)?;
-    // Every test task in parallel, collected in order (results do not depend on threads).
-    let scored: Vec<(ReuseResult, u64)> = (0..tasks.len())
-        .into_par_iter()
-        .map(|i| -> Result<(ReuseResult, u64), MapleError> {
-            let Assignment { group: g, feature } = &assigned[i];
-            let p = &meta.policies[*g];
-            let one = TaskSet::new(
-                factory.clone(),
-                vec![Task {
-                    params: tasks[i].clone(),
-                    feature: feature.clone(),
-                }],
-            );
-            let (rets, s) = evaluate_on_tasks(
-                &one,
-                &p.policy,
-                &p.params,
-                &p.normalizer,
-                std::slice::from_ref(feature),
-                episodes,
-                seed::derive(seed, "test-episode", i as u64),
-            )?;
-            Ok((
-                ReuseResult {
-                    params: tasks[i].clone(),
-                    group: *g,
-                    ret: rets[0],
-                },
-                s,
-            ))
+    // One batch: task i runs its group's policy `episodes` times, seeds
+    // `(("test-episode", i), "eval", e)`; results in order.
+    let featured = TaskSet::new(
+        factory,
+        tasks
+            .iter()
+            .zip(&assigned)
+            .map(|(t, a)| Task {
+                params: t.clone(),
+                feature: a.feature.clone(),
+            })
+            .collect(),
+    );
+    let batch = EpisodeBatch {
+        candidates: meta
+            .policies
+            .iter()
+            .enumerate()
+            .map(|(g, p)| Candidate {
+                policy: p.policy.clone(),
+                params: p.params.clone(),
+                normalizer: g,
+            })
+            .collect(),
+        normalizers: meta.policies.iter().map(|p| p.normalizer.clone()).collect(),
+        jobs: (0..tasks.len() * episodes)
+            .map(|k| {
+                let (i, e) = (k / episodes, k % episodes);
+                EpisodeJob {
+                    candidate: assigned[i].group as u32,
+                    task: i as u32,
+                    seed: seed::derive(
+                        seed::derive(seed, "test-episode", i as u64),
+                        "eval",
+                        e as u64,
+                    ),
+                }
+            })
+            .collect(),
+        actions: ActionMode::Deterministic,
+        record: false,
+        collect_stats: false,
+    };
+    let outs = featured.run(&batch)?;
+    steps += outs.iter().map(|r| r.outcome.steps).sum::<u64>();
+    let results = outs
+        .chunks(episodes.max(1))
+        .zip(&assigned)
+        .enumerate()
+        .map(|(i, (per, a))| ReuseResult {
+            params: tasks[i].clone(),
+            group: a.group,
+            ret: per.iter().map(|r| r.outcome.ret).sum::<f64>() / episodes as f64,
         })
-        .collect::<Result<_, _>>()?;
-    steps += scored.iter().map(|(_, s)| s).sum::<u64>();
-    let results = scored.into_iter().map(|(r, _)| r).collect();
+        .collect();
     Ok((results, steps))
 }
