@@ -180,7 +180,10 @@ fn plugin_args(matches: &clap::ArgMatches) -> plugins::PluginArgs {
             None => break,
         }
     }
-    plugins::PluginArgs { plugins: found }
+    plugins::PluginArgs {
+        plugins: found,
+        ..Default::default()
+    }
 }
 
 #[cfg(test)]

@@ -472,9 +472,12 @@ mod tests {
     /// Issue 10: a file edited and re-checksummed (a parameter vector of the
     /// wrong length, a normaliser of the wrong width, a group beyond K, ...)
     /// is refused at load, naming what is wrong, before reuse can index past it.
+    /// A named damage to a meta-policy.
+    type Edit = (&'static str, fn(&mut MetaPolicy));
+
     #[test]
     fn issue_10_a_rechecksummed_inconsistent_file_is_refused() {
-        let edits: [(&str, fn(&mut MetaPolicy)); 8] = [
+        let edits: [Edit; 8] = [
             ("parameters", |m| {
                 m.policies[0].params.pop();
             }),

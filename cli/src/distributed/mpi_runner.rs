@@ -402,14 +402,15 @@ impl Worker {
     fn run(&mut self, msg: BatchMsg) -> Result<Vec<EpisodeResult>, String> {
         let set = self.task_set(&msg.env, msg.tasks)?;
         let threads = msg.threads.clamp(1, Self::MAX_THREADS);
-        if !self.pools.contains_key(&threads) {
-            let pool = rayon::ThreadPoolBuilder::new()
-                .num_threads(threads)
-                .build()
-                .map_err(|e| format!("cannot start {threads} worker threads: {e}"))?;
-            self.pools.insert(threads, pool);
-        }
-        let pool = &self.pools[&threads];
+        let pool = match self.pools.entry(threads) {
+            std::collections::hash_map::Entry::Occupied(e) => e.into_mut(),
+            std::collections::hash_map::Entry::Vacant(e) => e.insert(
+                rayon::ThreadPoolBuilder::new()
+                    .num_threads(threads)
+                    .build()
+                    .map_err(|e| format!("cannot start {threads} worker threads: {e}"))?,
+            ),
+        };
         pool.install(|| run_local(&set, &msg.batch))
             .map_err(|e| e.to_string())
     }

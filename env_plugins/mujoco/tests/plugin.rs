@@ -290,7 +290,7 @@ fn issue_10_task_parameters_outside_their_physical_range_are_refused() {
     }
     // Every env's own distribution lies inside the physical ranges.
     for kind in EnvKind::ALL {
-        spec_for_options(kind.id(), None).expect(kind.id());
+        spec_for_options(kind.id(), None).unwrap_or_else(|e| panic!("{}: {e}", kind.id()));
     }
 }
 
