@@ -115,9 +115,11 @@ pub fn policy_param_count(arch: &PolicyArch, input: usize, output: usize) -> u12
             sizes.push(output);
             sizes.windows(2).map(|w| (n(w[0]) + 1) * n(w[1])).sum()
         }
-        // Four gates over input and hidden state, then a linear head.
+        // Four gates over the input (with the RL² feedback: previous action,
+        // reward, done flag) and the hidden state, then a linear head.
         PolicyArch::Lstm { hidden } => {
-            4 * n(*hidden) * (n(input) + n(*hidden) + 1) + (n(*hidden) + 1) * n(output)
+            let input = n(input) + n(output) + 2;
+            4 * n(*hidden) * (input + n(*hidden) + 1) + (n(*hidden) + 1) * n(output)
         }
     }
 }

@@ -194,7 +194,15 @@ mod tests {
 
     /// Flags of `maple train` that are no setting of the run.
     const NOT_SETTINGS: &[&str] = &[
-        "preset", "out", "config", "resume", "json", "plugins", "help", "version",
+        "preset",
+        "out",
+        "config",
+        "resume",
+        "json",
+        "plugins",
+        "allow_changed_plugin",
+        "help",
+        "version",
     ];
     /// Config keys that only a config file sets (docs/CONFIG.md says so).
     const FILE_ONLY: &[&str] = &[
