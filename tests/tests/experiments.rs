@@ -781,13 +781,14 @@ fn experiment_q2_scores_every_snapshot_on_the_same_test_tasks_and_reruns_as_a_no
     }
     let rows = csv_rows(&out.join("q2.csv"));
     assert_eq!(rows[0].join(","), LONG_HEADER);
-    // Every method and seed has a point at 0, 2, 4 and 5 (lstm with trpo is refused).
+    // Every method and seed, on both optimizers, has a point at 0, 2, 4 and 5.
     for (m, o) in [
         ("maple-p", "cmaes"),
         ("maple-r", "cmaes"),
         ("lstm", "cmaes"),
         ("neighbor", "cmaes"),
         ("maple-p", "trpo"),
+        ("lstm", "trpo"),
         ("neighbor", "trpo"),
     ] {
         for s in ["1", "2"] {
@@ -799,14 +800,13 @@ fn experiment_q2_scores_every_snapshot_on_the_same_test_tasks_and_reruns_as_a_no
             assert_eq!(its, ["0", "2", "4", "5"], "{m}/{o}/s{s}");
         }
     }
-    assert!(!rows[1..].iter().any(|r| r[3] == "lstm" && r[2] == "trpo"));
-    let refused = table["rows"]
+    let lstm_trpo = table["rows"]
         .as_array()
         .unwrap()
         .iter()
         .find(|r| r["method"] == "lstm" && r["optimizer"] == "trpo")
         .unwrap();
-    assert_eq!(refused["seeds"], 0);
+    assert_eq!(lstm_trpo["seeds"], 2);
     // One set of test tasks for every cell and snapshot; each point is the mean of its returns.
     let mut tasks = Vec::new();
     for e in std::fs::read_dir(out.join("runs")).unwrap() {
@@ -828,7 +828,7 @@ fn experiment_q2_scores_every_snapshot_on_the_same_test_tasks_and_reruns_as_a_no
             assert!((mean - pt["mean_return"].as_f64().unwrap()).abs() < 1e-12);
         }
     }
-    assert_eq!(tasks.len(), 14);
+    assert_eq!(tasks.len(), 16);
     assert!(tasks.windows(2).all(|w| w[0] == w[1]));
     // The last snapshot's score is the cell's meta-policy scored by reuse on those tasks.
     let before = top_files(&out);

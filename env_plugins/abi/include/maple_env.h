@@ -246,7 +246,11 @@ typedef struct MapleEnvPlugin {
      *
      * get_state writes the current state into state (len == state_dim).
      * set_state puts the instance into the given state and writes the
-     * observation of that state into obs (obs_dim values); the episode goes
+     * observation of that state into obs (obs_dim values), computed as
+     * after a reset: it may differ from what the step that reached the state
+     * returned, where an env reads quantities the simulator computed before
+     * integrating (Gymnasium's Humanoid: cinert, cvel, qfrc_actuator), and it
+     * depends on the state alone. The episode goes
      * on from there: the host keeps its step count (Gymnasium's TimeLimit is
      * not reset either) and an episode that had ended runs again. Promise:
      * reset(seed), get_state, then on any instance reset(any seed),

@@ -707,8 +707,14 @@ impl Checker<'_> {
             .then(|| "the env offers no get_state/set_state (ABI 1.1 state_dim 0)".into())
     }
 
-    /// get_state after reset, set_state on another instance, get_state again:
-    /// the same vector; the host refuses state access before reset and of a
+    /// get_state after a few steps, set_state on another instance, get_state
+    /// again: the same vector; the observation set_state writes is the same
+    /// on that instance and on the first one set to its own state, so it
+    /// depends on the state alone. It is not compared with the observation
+    /// the last step returned: an env may read quantities the simulator
+    /// computed before integrating (Gymnasium's Humanoid reads cinert, cvel
+    /// and qfrc_actuator after mj_step), which set_state recomputes, as
+    /// Gymnasium's does. The host refuses state access before reset and of a
     /// wrong length.
     fn state_round_trip(&self) -> Outcome {
         if let Some(why) = self.no_state() {
@@ -743,9 +749,11 @@ impl Checker<'_> {
             .map_err(|e| format!("reset: {e}"))?;
         b.set_state(&s, &mut obs_b)
             .map_err(|e| format!("set_state: {e}"))?;
+        a.set_state(&s, &mut obs)
+            .map_err(|e| format!("set_state to the instance's own state: {e}"))?;
         if bits(&obs_b) != bits(&obs) {
             return Err(format!(
-                "the observation after set_state {obs_b:?} differs from the one of that state {obs:?}"
+                "set_state to one state wrote {obs_b:?} on a fresh instance and {obs:?} on the instance it came from"
             ));
         }
         let mut back = vec![f64::NAN; n];
