@@ -336,12 +336,21 @@ pub(crate) fn train_in(
     Ok((outcome, trainer.wall_time()))
 }
 
-/// The checksum of `dir/config.json`'s bytes, which binds the run's
-/// checkpoints to the config they were written under.
+/// The checksum of the settings in `dir/config.json`, which binds the run's
+/// checkpoints to the config they were written under. `threads` is left
+/// out: results do not depend on it, so a run's checkpoint is the same bits
+/// at any thread and MPI rank count (test `mpi::same_bits_at_one_two_and_three_ranks`).
 fn config_digest(dir: &Path) -> anyhow::Result<String> {
     let path = dir.join("config.json");
     let bytes = std::fs::read(&path).with_context(|| format!("cannot read {}", path.display()))?;
-    Ok(maple_core::artifact::checksum(&bytes))
+    let mut settings: serde_json::Value = serde_json::from_slice(&bytes)
+        .with_context(|| format!("{} is not JSON", path.display()))?;
+    if let Some(m) = settings.as_object_mut() {
+        m.remove("threads");
+    }
+    Ok(maple_core::artifact::checksum(&serde_json::to_vec(
+        &settings,
+    )?))
 }
 
 pub(crate) fn mean(v: &[f64]) -> f64 {

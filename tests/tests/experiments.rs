@@ -836,6 +836,29 @@ fn experiment_q2_scores_every_snapshot_on_the_same_test_tasks_and_reruns_as_a_no
     assert!(stderr.contains("finished earlier"), "{stderr}");
     assert!(!stderr.contains("snapshot 0: test return"), "{stderr}");
     assert_eq!(before, top_files(&out), "a rerun writes the same bytes");
+    // Q1 in the same folder reads Q2's cells back (its four methods are among
+    // them), and its curves are those of the cells' logs.
+    let mut q1 = q2_args(&out, &cfg, "5");
+    q1[1] = "q1".into();
+    let k = q1.iter().position(|x| x == "--snapshot-every").unwrap();
+    q1.drain(k..k + 4); // --snapshot-every 2 --test-tasks 3
+    let (_, stderr) = maple_ok(&strs(&q1));
+    assert_eq!(
+        stderr.matches("finished earlier, read back").count(),
+        16,
+        "{stderr}"
+    );
+    assert!(!stderr.contains(": training"), "{stderr}");
+    assert!(out.join("q1.csv").is_file());
+    // Snapshots cannot be conjured: Q2 with another K into those cells is refused.
+    let mut other = q2_args(&out, &cfg, "5");
+    let k = other.iter().position(|x| x == "--snapshot-every").unwrap();
+    other[k + 1] = "3".into();
+    let (o, _, err) = run(maple(&strs(&other)));
+    assert!(
+        !o.status.success() && err.contains("other settings"),
+        "{err}"
+    );
 }
 
 #[test]

@@ -348,8 +348,12 @@ mod with_mpi {
             took < Duration::from_secs(30),
             "ended {took:?} after the hang (timeout 3 s)"
         );
+        // The checkpoint is whole: a header line, then the JSON payload it checksums.
         let cp = std::fs::read_to_string(hung.join("checkpoint.json")).unwrap();
-        serde_json::from_str::<Value>(&cp).expect("the checkpoint is whole JSON");
+        let (header, payload) = cp.split_once('\n').expect("a header line");
+        let header: Value = serde_json::from_str(header).expect("the header is JSON");
+        assert_eq!(header["payload_bytes"], payload.len());
+        serde_json::from_str::<Value>(payload).expect("the payload is whole JSON");
         assert!(!hung.join("summary.json").exists());
         // Resumed on 3 ranks: the uninterrupted result.
         let (out, stdout, stderr) = run(mpirun(3, &["train", "--resume", hung.to_str().unwrap()]));

@@ -197,7 +197,11 @@ impl Runner {
         Ok(())
     }
 
-    /// A cell folder that exists must hold a run of the same settings.
+    /// A cell folder that exists must hold a run of the same settings. A run
+    /// that kept snapshots also serves a command that asks for none:
+    /// snapshots leave training unchanged (test
+    /// `snapshots_leave_training_unchanged_and_the_last_is_the_meta_policy`),
+    /// so Q1, Q3 and Q4 read back the cells Q2 trained in the same folder.
     fn check_existing(&self, c: &Cell) -> anyhow::Result<()> {
         let dir = self.runs_dir().join(&c.name);
         let path = dir.join("config.json");
@@ -206,6 +210,9 @@ impl Runner {
         }
         let mut stored = RunConfig::load_json(&path)?;
         stored.threads = c.cfg.threads;
+        if c.cfg.snapshot_every == 0 {
+            stored.snapshot_every = 0;
+        }
         if stored != c.cfg {
             bail!(
                 "{} holds a run with other settings than this command's (compare its config.json); \
