@@ -182,9 +182,15 @@ pub fn run(a: BenchLearningArgs) -> anyhow::Result<ExitCode> {
         let m = crate::train::mean(&ret);
         let sd =
             (ret.iter().map(|x| (x - m).powi(2)).sum::<f64>() / ret.len().max(1) as f64).sqrt();
+        // One seed has no spread to show.
+        let ret_cell = if ret.len() < 2 {
+            format!("{m:.1}")
+        } else {
+            format!("{m:.1} ± {sd:.1}")
+        };
         let _ = writeln!(
             table,
-            "| {opt} | {} | {m:.1} ± {sd:.1} | {} | {:.1} |",
+            "| {opt} | {} | {ret_cell} | {} | {:.1} |",
             ret.len(),
             a.env_steps,
             crate::train::mean(&wall)

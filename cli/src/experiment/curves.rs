@@ -165,10 +165,6 @@ pub(crate) fn write_table(
         ])?;
     }
     csv.write(&stem.with_extension("csv"))?;
-    let pm = |m: Option<f64>, s: Option<f64>| match (m, s) {
-        (Some(m), Some(s)) => format!("{m:.2} ± {s:.2}"),
-        _ => "—".into(),
-    };
     let it = |v: Option<u64>| v.map_or("—".into(), |x| x.to_string());
     let mut md = format!(
         "{title}\n\n| method | optimizer | seeds | first iteration | return there | last iteration | return there | env steps at the last (mean) | note |\n\
@@ -182,9 +178,9 @@ pub(crate) fn write_table(
             r.optimizer,
             r.seeds,
             it(r.first_iteration),
-            pm(r.first_return_mean, r.first_return_std),
+            super::report::mean_pm_std(r.first_return_mean, r.first_return_std, r.seeds),
             it(r.last_iteration),
-            pm(r.last_return_mean, r.last_return_std),
+            super::report::mean_pm_std(r.last_return_mean, r.last_return_std, r.seeds),
             r.last_env_steps_mean
                 .map_or("—".into(), |s| format!("{s:.0}")),
             r.note.replace('|', "\\|"),

@@ -109,6 +109,16 @@ impl LongCsv {
 }
 
 /// Population mean and standard deviation (divided by n, as the figures' bands).
+/// A table cell: `mean ± std` over `seeds`, the mean alone for one seed
+/// (its std, 0, would read as a measured spread), "—" when nothing ran.
+pub(crate) fn mean_pm_std(m: Option<f64>, s: Option<f64>, seeds: usize) -> String {
+    match (m, s) {
+        (Some(m), _) if seeds < 2 => format!("{m:.2}"),
+        (Some(m), Some(s)) => format!("{m:.2} ± {s:.2}"),
+        _ => "—".into(),
+    }
+}
+
 pub(crate) fn mean_std(v: &[f64]) -> (f64, f64) {
     let m = crate::train::mean(v);
     let var = v.iter().map(|x| (x - m).powi(2)).sum::<f64>() / v.len().max(1) as f64;
@@ -232,10 +242,6 @@ pub(crate) fn write_table(
     }
     csv.write(&stem.with_extension("csv"))?;
 
-    let pm = |m: Option<f64>, s: Option<f64>| match (m, s) {
-        (Some(m), Some(s)) => format!("{m:.2} ± {s:.2}"),
-        _ => "—".into(),
-    };
     let mut md = format!(
         "{title}\n\n| method | optimizer | N | m | seeds | train return | test return | env steps (mean) | wall time (s, mean) | note |\n\
          | --- | --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: | --- |\n"
@@ -249,8 +255,8 @@ pub(crate) fn write_table(
             r.depth,
             r.train_tasks,
             r.seeds,
-            pm(r.train_return_mean, r.train_return_std),
-            pm(r.test_return_mean, r.test_return_std),
+            mean_pm_std(r.train_return_mean, r.train_return_std, r.seeds),
+            mean_pm_std(r.test_return_mean, r.test_return_std, r.seeds),
             r.env_steps_mean.map_or("—".into(), |s| format!("{s:.0}")),
             r.wall_s_mean.map_or("—".into(), |s| format!("{s:.1}")),
             r.note.replace('|', "\\|"),

@@ -159,11 +159,12 @@ impl Panel {
         } else {
             10
         };
+        let (x_span, y_span) = (x_range.end - x_range.start, y_range.end - y_range.start);
         let x_tick = |v: &f64| {
             if integer_x && v.fract() != 0.0 {
                 String::new()
             } else {
-                fmt_tick(*v)
+                fmt_tick(*v, x_span)
             }
         };
         let mut chart = builder.build_cartesian_2d(x_range, y_range)?;
@@ -173,7 +174,7 @@ impl Panel {
             .x_desc(self.x_label.as_str())
             .y_desc(self.y_label.as_str())
             .x_label_formatter(&x_tick)
-            .y_label_formatter(&|v| fmt_tick(*v))
+            .y_label_formatter(&|v| fmt_tick(*v, y_span))
             .label_style((FONT, 14))
             .axis_desc_style((FONT, 16))
             .bold_line_style(RGBColor(225, 225, 225).stroke_width(1))

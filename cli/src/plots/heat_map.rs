@@ -121,7 +121,7 @@ impl Draw for HeatMap {
         let text = TextStyle::from((FONT, 14).into_font()).pos(Pos::new(HPos::Left, VPos::Center));
         for (k, v) in [(0.0, lo), (0.5, (lo + hi) / 2.0), (1.0, hi)] {
             let y = top + bh - (k * bh as f64).round() as i32;
-            bar.draw(&Text::new(fmt_tick(v), (bx + 26, y), text.clone()))?;
+            bar.draw(&Text::new(fmt_tick(v, hi - lo), (bx + 26, y), text.clone()))?;
         }
         Ok(())
     }
