@@ -1,0 +1,141 @@
+//! One plugin env instance: `HostEnv` behind a lock.
+
+use crate::convert::{env_err, read_f64, spec_dict, write_f64};
+use maple_core::env::{Env as _, EnvFactory, EnvSpec};
+use maple_env_host::{HostEnv, HostFactory};
+use pyo3::prelude::*;
+use pyo3::types::PyDict;
+use std::sync::{Arc, Mutex};
+
+/// What one step returns besides the observation.
+struct Stepped {
+    reward: f64,
+    terminated: bool,
+    truncated: bool,
+}
+
+/// The mutable part of an instance.
+struct Inner {
+    env: HostEnv,
+    obs: Vec<f64>,
+    terms: Vec<f64>,
+}
+
+/// One instance of a plugin env for one task. The Python class
+/// `maple.MapleEnv` wraps it as a `gymnasium.Env`.
+#[pyclass(module = "maple._maple")]
+pub struct Env {
+    factory: Arc<HostFactory>,
+    task: Vec<f64>,
+    inner: Mutex<Inner>,
+}
+
+impl Env {
+    pub fn new(factory: Arc<HostFactory>, task: Vec<f64>) -> PyResult<Self> {
+        let env = factory.make_host_env(&task).map_err(env_err)?;
+        let spec = factory.spec();
+        let inner = Inner {
+            env,
+            obs: vec![0.0; spec.obs_dim],
+            terms: vec![0.0; spec.reward_terms.len()],
+        };
+        Ok(Self {
+            factory,
+            task,
+            inner: Mutex::new(inner),
+        })
+    }
+
+    fn lock(&self) -> std::sync::MutexGuard<'_, Inner> {
+        // Every call leaves Inner consistent (HostEnv tracks its own episode
+        // state), so a lock poisoned by a panic elsewhere is still usable.
+        self.inner.lock().unwrap_or_else(|p| p.into_inner())
+    }
+
+    fn spec(&self) -> &EnvSpec {
+        self.factory.spec()
+    }
+
+    /// The factory and task, for `MetaPolicy.adapt`.
+    pub fn factory_and_task(&self) -> (Arc<HostFactory>, Vec<f64>) {
+        (Arc::clone(&self.factory), self.task.clone())
+    }
+}
+
+#[pymethods]
+impl Env {
+    /// The env's declaration (see `Registry.envs`).
+    #[getter]
+    fn spec_dict<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
+        spec_dict(py, self.spec(), self.factory.info(), self.factory.plugin().path())
+    }
+
+    /// The task-parameter vector this instance was made with.
+    #[getter]
+    fn task(&self) -> Vec<f64> {
+        self.task.clone()
+    }
+
+    /// Starts an episode from `seed` and writes the observation into `obs`
+    /// (a float64 array of `obs_dim` values).
+    fn reset(&self, py: Python<'_>, seed: u64, obs: &Bound<'_, PyAny>) -> PyResult<()> {
+        let mut g = self.lock();
+        let Inner { env, obs: o, .. } = &mut *g;
+        env.reset(seed, o).map_err(env_err)?;
+        write_f64(py, obs, o)
+    }
+
+    /// One step with `action` (float64, `act_dim` values; clipped into the
+    /// bounds, NaN refused); writes the observation into `obs` and the reward
+    /// terms into `terms`; returns `(reward, terminated, truncated)`.
+    fn step(
+        &self,
+        py: Python<'_>,
+        action: &Bound<'_, PyAny>,
+        obs: &Bound<'_, PyAny>,
+        terms: &Bound<'_, PyAny>,
+    ) -> PyResult<(f64, bool, bool)> {
+        let a = read_f64(py, action, "action", self.spec().act_dim)?;
+        let mut g = self.lock();
+        let Inner { env, obs: o, terms: t } = &mut *g;
+        let s = env.step(&a, o, t).map(|s| Stepped {
+            reward: s.reward,
+            terminated: s.terminated,
+            truncated: s.truncated,
+        });
+        let s = s.map_err(env_err)?;
+        write_f64(py, obs, o)?;
+        write_f64(py, terms, t)?;
+        Ok((s.reward, s.terminated, s.truncated))
+    }
+
+    /// The current state (ABI 1.1; for MuJoCo qpos then qvel).
+    fn get_state(&self) -> PyResult<Vec<f64>> {
+        let g = self.lock();
+        let mut s = vec![0.0; g.env.state_dim()];
+        g.env.get_state(&mut s).map_err(env_err)?;
+        Ok(s)
+    }
+
+    /// Puts the instance into `state` (as `get_state` gives it) and writes
+    /// the observation into `obs`; the episode goes on from there.
+    fn set_state(
+        &self,
+        py: Python<'_>,
+        state: &Bound<'_, PyAny>,
+        obs: &Bound<'_, PyAny>,
+    ) -> PyResult<()> {
+        let mut g = self.lock();
+        let dim = g.env.state_dim();
+        let s = read_f64(py, state, "state", dim)?;
+        let Inner { env, obs: o, .. } = &mut *g;
+        env.set_state(&s, o).map_err(env_err)?;
+        write_f64(py, obs, o)
+    }
+
+    /// Steps taken in the current episode (the host's count, which truncates).
+    #[getter]
+    fn steps(&self) -> u32 {
+        self.lock().env.steps()
+    }
+}

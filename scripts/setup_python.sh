@@ -1,0 +1,36 @@
+#!/usr/bin/env bash
+# The Python side of maple: the git-ignored venv .venv-python/ (Gymnasium and MuJoCo pinned as in
+# scripts/requirements-gymnasium.txt, maturin, pytest; python/requirements-dev.txt), the release
+# plugins and `maple` binary the package and its tests use, and the package itself
+# (`pip install ./python`, built by maturin into the repository's target/).
+# Idempotent: the venv is kept when its pins hold, cargo and maturin rebuild only what changed.
+set -euo pipefail
+ROOT=$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)
+cd "$ROOT"
+VENV="$ROOT/.venv-python"
+PYTHON=${PYTHON:-python3}
+export CARGO_TARGET_DIR="${CARGO_TARGET_DIR:-$ROOT/target}"
+
+scripts/setup_mujoco.sh
+# The plugins bundled into the package, and the binary the tests train and reuse with.
+cargo build --release -p maple-cli -p maple-env-mujoco -p maple-env-toy
+
+if [[ -x "$VENV/bin/python" ]] && "$VENV/bin/python" -c \
+    'import gymnasium, mujoco, maturin, pytest, sys; sys.exit(0 if (gymnasium.__version__, mujoco.__version__) == ("1.4.0", "3.17.0") else 1)' 2>/dev/null; then
+    echo "setup_python: $VENV has its pinned packages"
+else
+    "$PYTHON" -m venv "$VENV"
+    "$VENV/bin/python" -m pip install --quiet --upgrade pip
+    "$VENV/bin/python" -m pip install --quiet -r python/requirements-dev.txt
+fi
+
+# The package's plugins/ folder plays the part of the folder next to the `maple` binary.
+PLUGINS="$ROOT/python/maple/plugins"
+rm -rf "$PLUGINS"
+mkdir -p "$PLUGINS"
+cp "$CARGO_TARGET_DIR"/release/libmaple_env_*.so "$PLUGINS"/
+cp -P third_party/mujoco/lib/libmujoco.so* "$PLUGINS"/
+
+PATH="$VENV/bin:$PATH" PYO3_PYTHON="$VENV/bin/python" "$VENV/bin/python" -m pip install --quiet --no-build-isolation \
+    --no-deps --force-reinstall ./python
+"$VENV/bin/python" -c 'import maple; print("setup_python: maple envs:", ", ".join(e["id"] for e in maple.envs()))'
