@@ -4,7 +4,22 @@
 # plugins and `maple` binary the package and its tests use, and the package itself
 # (`pip install ./python`, built by maturin into the repository's target/).
 # Idempotent: the venv is kept when its pins hold, cargo and maturin rebuild only what changed.
+#
+#   scripts/setup_python.sh                  # release build (what a user installs; the benchmarks)
+#   scripts/setup_python.sh --profile dev    # the debug build `cargo build --workspace` made (the
+#                                            # README's test command: no second compile of maple)
 set -euo pipefail
+PROFILE=release
+case "${1:-}" in
+    "") ;;
+    --profile)
+        PROFILE=${2:-}
+        [[ "$PROFILE" == release || "$PROFILE" == dev ]] || { echo "setup_python: --profile takes release or dev, got '${PROFILE}'" >&2; exit 2; }
+        ;;
+    *) echo "usage: scripts/setup_python.sh [--profile release|dev]" >&2; exit 2 ;;
+esac
+# cargo's output folder of the profile.
+OUT_DIR=$([[ "$PROFILE" == dev ]] && echo debug || echo release)
 ROOT=$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)
 cd "$ROOT"
 VENV="$ROOT/.venv-python"
@@ -13,7 +28,7 @@ export CARGO_TARGET_DIR="${CARGO_TARGET_DIR:-$ROOT/target}"
 
 scripts/setup_mujoco.sh
 # The plugins bundled into the package, and the binary the tests train and reuse with.
-cargo build --release -p maple-cli -p maple-env-mujoco -p maple-env-toy
+cargo build --profile "$PROFILE" -p maple-cli -p maple-env-mujoco -p maple-env-toy
 
 if [[ -x "$VENV/bin/python" ]] && "$VENV/bin/python" -c \
     'import gymnasium, mujoco, maturin, pytest, sys; sys.exit(0 if (gymnasium.__version__, mujoco.__version__) == ("1.4.0", "3.17.0") else 1)' 2>/dev/null; then
@@ -28,9 +43,13 @@ fi
 PLUGINS="$ROOT/python/maple/plugins"
 rm -rf "$PLUGINS"
 mkdir -p "$PLUGINS"
-cp "$CARGO_TARGET_DIR"/release/libmaple_env_*.so "$PLUGINS"/
+cp "$CARGO_TARGET_DIR/$OUT_DIR"/libmaple_env_*.so "$PLUGINS"/
 cp -P third_party/mujoco/lib/libmujoco.so* "$PLUGINS"/
 
 PATH="$VENV/bin:$PATH" PYO3_PYTHON="$VENV/bin/python" "$VENV/bin/python" -m pip install --quiet --no-build-isolation \
-    --no-deps --force-reinstall ./python
+    --no-deps --force-reinstall --config-settings=build-args="--profile $PROFILE" ./python
+# The binary of the same build, which the tests train and reuse with (python/tests/conftest.py).
+echo "$CARGO_TARGET_DIR/$OUT_DIR/maple" > "$VENV/maple-bin"
+echo "$PROFILE" > "$VENV/maple-profile"
+
 "$VENV/bin/python" -c 'import maple; print("setup_python: maple envs:", ", ".join(e["id"] for e in maple.envs()))'

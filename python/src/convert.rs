@@ -53,7 +53,11 @@ pub fn task_vector(
                 return Err(PyValueError::new_err(format!(
                     "{}: unknown task parameter `{key}` (known: {})",
                     id,
-                    if known.is_empty() { "none".to_string() } else { known.join(", ") }
+                    if known.is_empty() {
+                        "none".to_string()
+                    } else {
+                        known.join(", ")
+                    }
                 )));
             };
             out[i] = v.extract().map_err(|_| {
@@ -75,7 +79,12 @@ pub fn task_vector(
 }
 
 /// Reads a float64 buffer of exactly `want` values (a contiguous numpy array).
-pub fn read_f64(py: Python<'_>, obj: &Bound<'_, PyAny>, what: &str, want: usize) -> PyResult<Vec<f64>> {
+pub fn read_f64(
+    py: Python<'_>,
+    obj: &Bound<'_, PyAny>,
+    what: &str,
+    want: usize,
+) -> PyResult<Vec<f64>> {
     let buf = PyBuffer::<f64>::get(obj)
         .map_err(|e| PyValueError::new_err(format!("{what} must be a float64 array: {e}")))?;
     if buf.item_count() != want {

@@ -7,13 +7,6 @@ use pyo3::prelude::*;
 use pyo3::types::PyDict;
 use std::sync::{Arc, Mutex};
 
-/// What one step returns besides the observation.
-struct Stepped {
-    reward: f64,
-    terminated: bool,
-    truncated: bool,
-}
-
 /// The mutable part of an instance.
 struct Inner {
     env: HostEnv,
@@ -67,7 +60,12 @@ impl Env {
     /// The env's declaration (see `Registry.envs`).
     #[getter]
     fn spec_dict<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
-        spec_dict(py, self.spec(), self.factory.info(), self.factory.plugin().path())
+        spec_dict(
+            py,
+            self.spec(),
+            self.factory.info(),
+            self.factory.plugin().path(),
+        )
     }
 
     /// The task-parameter vector this instance was made with.
@@ -97,13 +95,12 @@ impl Env {
     ) -> PyResult<(f64, bool, bool)> {
         let a = read_f64(py, action, "action", self.spec().act_dim)?;
         let mut g = self.lock();
-        let Inner { env, obs: o, terms: t } = &mut *g;
-        let s = env.step(&a, o, t).map(|s| Stepped {
-            reward: s.reward,
-            terminated: s.terminated,
-            truncated: s.truncated,
-        });
-        let s = s.map_err(env_err)?;
+        let Inner {
+            env,
+            obs: o,
+            terms: t,
+        } = &mut *g;
+        let s = env.step(&a, o, t).map_err(env_err)?;
         write_f64(py, obs, o)?;
         write_f64(py, terms, t)?;
         Ok((s.reward, s.terminated, s.truncated))

@@ -137,7 +137,12 @@ impl MetaPolicy {
     /// Names of the task parameters, in the order of a task vector.
     #[getter]
     fn task_params(&self) -> Vec<String> {
-        self.meta.distribution.params.iter().map(|p| p.name.clone()).collect()
+        self.meta
+            .distribution
+            .params
+            .iter()
+            .map(|p| p.name.clone())
+            .collect()
     }
 
     /// True when the method picks its policy from prototype returns (MAPLE-R,
@@ -150,7 +155,9 @@ impl MetaPolicy {
     /// The `n` unseen tasks `maple reuse --test-tasks n --seed seed` draws.
     fn sample_tasks(&self, n: usize, seed: u64) -> PyResult<Vec<Vec<f64>>> {
         if n > 100_000 {
-            return Err(PyValueError::new_err(format!("n = {n}: at most 100000 tasks")));
+            return Err(PyValueError::new_err(format!(
+                "n = {n}: at most 100000 tasks"
+            )));
         }
         self.meta
             .distribution
@@ -170,9 +177,10 @@ impl MetaPolicy {
         let (assigned, _steps) = py
             .detach(|| reuse::assign(&self.meta, factory, std::slice::from_ref(&task), seed))
             .map_err(maple_err)?;
-        let a = assigned.into_iter().next().ok_or_else(|| {
-            PyRuntimeError::new_err("assign returned no assignment for one task")
-        })?;
+        let a = assigned
+            .into_iter()
+            .next()
+            .ok_or_else(|| PyRuntimeError::new_err("assign returned no assignment for one task"))?;
         let group = a.group;
         *self.lock() = Some(self.current_for(a, Some(task)));
         Ok(group)
@@ -180,7 +188,11 @@ impl MetaPolicy {
 
     /// The group `act` would use for `task` (methods that choose from the task).
     fn select(&self, task: &Bound<'_, PyAny>) -> PyResult<usize> {
-        let tau = task_vector(&self.meta.env_id, &self.meta.distribution.params, Some(task))?;
+        let tau = task_vector(
+            &self.meta.env_id,
+            &self.meta.distribution.params,
+            Some(task),
+        )?;
         Ok(self.assign_from_task(&tau)?.group)
     }
 
@@ -205,7 +217,11 @@ impl MetaPolicy {
                     self.meta.method
                 )));
             }
-            let tau = task_vector(&self.meta.env_id, &self.meta.distribution.params, Some(task))?;
+            let tau = task_vector(
+                &self.meta.env_id,
+                &self.meta.distribution.params,
+                Some(task),
+            )?;
             if cur.as_ref().and_then(|c| c.task.as_ref()) != Some(&tau) {
                 let a = self.assign_from_task(&tau)?;
                 *cur = Some(self.current_for(a, Some(tau)));
@@ -217,7 +233,10 @@ impl MetaPolicy {
                     self.meta.method
                 )));
             }
-            if matches!(self.method, Method::MapleP | Method::NogroupingP | Method::Single) {
+            if matches!(
+                self.method,
+                Method::MapleP | Method::NogroupingP | Method::Single
+            ) {
                 return Err(PyValueError::new_err(format!(
                     "{}: the policy is chosen from the task: act(obs, task=...) or adapt(env) first",
                     self.meta.method
@@ -231,7 +250,9 @@ impl MetaPolicy {
                 None,
             ));
         }
-        let c = cur.as_mut().ok_or_else(|| PyRuntimeError::new_err("no policy chosen"))?;
+        let c = cur
+            .as_mut()
+            .ok_or_else(|| PyRuntimeError::new_err("no policy chosen"))?;
         let tp = &self.meta.policies[c.assignment.group];
         let policy = &tp.policy;
         let o = read_f64(py, obs, "observation", policy.obs_dim)?;

@@ -30,7 +30,9 @@ impl Registry {
         options: Option<&str>,
     ) -> PyResult<Arc<maple_env_host::HostFactory>> {
         let reg = self.lock();
-        Ok(Arc::new(reg.host_factory(id, options, None).map_err(host_err)?))
+        Ok(Arc::new(
+            reg.host_factory(id, options, None).map_err(host_err)?,
+        ))
     }
 }
 
@@ -43,7 +45,8 @@ impl Registry {
     fn new(plugin_dir: Option<PathBuf>) -> PyResult<Self> {
         let dir = plugin_dir.filter(|d| d.is_dir());
         let var = std::env::var_os(maple_env_host::PLUGIN_PATH_VAR);
-        let reg = HostRegistry::discover_in(dir.as_deref(), var.as_deref(), &[]).map_err(host_err)?;
+        let reg =
+            HostRegistry::discover_in(dir.as_deref(), var.as_deref(), &[]).map_err(host_err)?;
         Ok(Self {
             inner: Mutex::new(reg),
         })

@@ -127,7 +127,9 @@ fn first_error(results: Vec<Result<(), EnvError>>) -> PyResult<()> {
     for (i, r) in results.into_iter().enumerate() {
         if let Err(e) = r {
             return Err(env_err(match e {
-                EnvError::InvalidArgument(m) => EnvError::InvalidArgument(format!("instance {i}: {m}")),
+                EnvError::InvalidArgument(m) => {
+                    EnvError::InvalidArgument(format!("instance {i}: {m}"))
+                }
                 other => EnvError::Plugin(format!("instance {i}: {other}")),
             }));
         }
@@ -145,7 +147,12 @@ impl VecEnv {
     /// The env's declaration.
     #[getter]
     fn spec_dict<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, pyo3::types::PyDict>> {
-        crate::convert::spec_dict(py, self.factory.spec(), self.factory.info(), self.factory.plugin().path())
+        crate::convert::spec_dict(
+            py,
+            self.factory.spec(),
+            self.factory.info(),
+            self.factory.plugin().path(),
+        )
     }
 
     /// Resets instance i from `seeds[i]`; writes the observations into `obs` (n × obs_dim).
@@ -203,7 +210,12 @@ impl VecEnv {
         let r: Vec<f64> = slots.iter().map(|s| s.reward).collect();
         let f: Vec<f64> = slots
             .iter()
-            .flat_map(|s| [f64::from(u8::from(s.terminated)), f64::from(u8::from(s.truncated))])
+            .flat_map(|s| {
+                [
+                    f64::from(u8::from(s.terminated)),
+                    f64::from(u8::from(s.truncated)),
+                ]
+            })
             .collect();
         let t: Vec<f64> = slots.iter().flat_map(|s| s.terms.iter().copied()).collect();
         write_f64(py, obs, &flat_obs)?;

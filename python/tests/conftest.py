@@ -5,6 +5,7 @@ from __future__ import annotations
 import os
 import shutil
 import subprocess
+import sys
 from pathlib import Path
 
 import pytest
@@ -14,9 +15,15 @@ ROOT = Path(__file__).resolve().parents[2]
 
 @pytest.fixture(scope="session")
 def maple_bin() -> Path:
-    """The release `maple` binary scripts/setup_python.sh builds (or $MAPLE_BIN)."""
-    target = Path(os.environ.get("CARGO_TARGET_DIR", ROOT / "target"))
-    path = Path(os.environ.get("MAPLE_BIN", target / "release" / "maple"))
+    """$MAPLE_BIN, else the `maple` binary of the build scripts/setup_python.sh
+    installed into this venv (its plugins are the package's)."""
+    if "MAPLE_BIN" in os.environ:
+        path = Path(os.environ["MAPLE_BIN"])
+    else:
+        record = Path(sys.prefix) / "maple-bin"
+        if not record.is_file():
+            pytest.fail(f"{record} is missing: run scripts/setup_python.sh, then this venv's python")
+        path = Path(record.read_text().strip())
     if not path.is_file():
         pytest.fail(f"{path} is missing: run scripts/setup_python.sh first")
     return path

@@ -28,7 +28,8 @@ def train(maple_bin, out, method):
 
 def cli_reuse(maple_bin, run, seed):
     r = subprocess.run(
-        [str(maple_bin), "reuse", "--run", str(run), "--test-tasks", "1", "--seed", str(seed), "--json"],
+        [str(maple_bin), "reuse", "--run", str(run), "--test-tasks", "1", "--seed", str(seed),
+         "--episodes", "2", "--json"],
         check=True,
         capture_output=True,
         text=True,
