@@ -6,6 +6,8 @@ is installed), measured side by side in one run, repetitions interleaved, median
     .venv-python/bin/python scripts/bench_python.py [--env HalfCheetah-v5] [--steps 20000] \
         [--num-envs 8] [--reps 5] [--json FILE]
 
+Wall figures need a quiet machine; the CPU time of this process per env step is
+robust to other load (not for AsyncVectorEnv, whose steps run in worker processes).
 Actions are drawn once from a seeded generator and replayed to every contender; an
 episode that ends is reset (vector envs autoreset), so every contender steps the same
 MDP. Figures go to BENCHMARKS.md with the command and the machine.
@@ -27,22 +29,35 @@ import numpy as np
 import maple
 
 
+def timed(n, loop):
+    """(env steps/s of wall time, CPU µs of this process per env step)."""
+    w0, c0 = time.perf_counter(), time.process_time()
+    loop()
+    wall, cpu = time.perf_counter() - w0, time.process_time() - c0
+    return n / wall, cpu / n * 1e6
+
+
 def single_loop(env, actions):
     env.reset(seed=0)
-    t0 = time.perf_counter()
-    for a in actions:
-        _, _, terminated, truncated, _ = env.step(a)
-        if terminated or truncated:
-            env.reset()
-    return len(actions) / (time.perf_counter() - t0)
+
+    def run():
+        for a in actions:
+            _, _, terminated, truncated, _ = env.step(a)
+            if terminated or truncated:
+                env.reset()
+
+    return timed(len(actions), run)
 
 
-def vector_loop(venv, actions):
-    venv.reset(seed=0)
-    t0 = time.perf_counter()
-    for a in actions:
-        venv.step(a)
-    return actions.shape[0] * actions.shape[1] / (time.perf_counter() - t0)
+def vector_loop(venv, actions, seeded=True):
+    # EnvPool takes its seed at creation (seed=0 there) and ignores reset's.
+    venv.reset(seed=0) if seeded else venv.reset()
+
+    def run():
+        for a in actions:
+            venv.step(a)
+
+    return timed(actions.shape[0] * actions.shape[1], run)
 
 
 def main():
@@ -83,7 +98,9 @@ def main():
     try:
         import envpool  # noqa: F401
 
-        vector["EnvPool"] = lambda: envpool.make_gymnasium(a.env, num_envs=n)
+        vector[f"EnvPool, {n} envs, 2 threads"] = lambda: envpool.make_gymnasium(
+            a.env, num_envs=n, num_threads=2, seed=0
+        )
     except ImportError:
         pass
 
@@ -94,20 +111,24 @@ def main():
         for k, env in envs_single.items():
             results[k].append(single_loop(env, single_actions))
         for k, venv in envs_vector.items():
-            results[k].append(vector_loop(venv, vec_actions))
+            results[k].append(vector_loop(venv, vec_actions, seeded=not k.startswith("EnvPool")))
     for env in [*envs_single.values(), *envs_vector.values()]:
         env.close()
 
-    med = {k: statistics.median(v) for k, v in results.items()}
+    med = {k: statistics.median(r[0] for r in v) for k, v in results.items()}
+    cpu = {k: statistics.median(r[1] for r in v) for k, v in results.items()}
     base_s, base_v = med["gymnasium.make"], med["gymnasium SyncVectorEnv"]
     print(f"env {a.env}; {a.reps} repetitions, medians; machine: {os.cpu_count()} cores, "
           f"{platform.processor() or platform.machine()}, Python {platform.python_version()}, "
           f"gymnasium {gymnasium.__version__}")
-    print("| contender | env steps/s (median) | min | max | vs Gymnasium |")
-    print("| --- | ---: | ---: | ---: | ---: |")
+    print("| contender | env steps/s (median) | min | max | vs Gymnasium | CPU µs / step (this process) |")
+    print("| --- | ---: | ---: | ---: | ---: | ---: |")
     for k, v in results.items():
         base = base_s if k in single else base_v
-        print(f"| {k} | {med[k]:,.0f} | {min(v):,.0f} | {max(v):,.0f} | {med[k] / base:.2f}× |")
+        walls = [r[0] for r in v]
+        # Worker processes' CPU is not this process's: not comparable.
+        c = "n/a (worker processes)" if "Async" in k else f"{cpu[k]:.1f}"
+        print(f"| {k} | {med[k]:,.0f} | {min(walls):,.0f} | {max(walls):,.0f} | {med[k] / base:.2f}× | {c} |")
     if a.json:
         with open(a.json, "w") as f:
             json.dump({"env": a.env, "num_envs": n, "reps": a.reps, "steps_per_s": results}, f, indent=1)

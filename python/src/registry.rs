@@ -23,7 +23,7 @@ impl Registry {
         self.inner.lock().unwrap_or_else(|p| p.into_inner())
     }
 
-    /// A factory for `id` with `options`, and the task vector from `task`.
+    /// A factory for `id` with `options` (validated by the host before any `create`).
     pub fn factory(
         &self,
         id: &str,
