@@ -22,6 +22,9 @@ class MapleVectorEnv(VectorEnv):
     automatic reset of instance i uses ``derive_seed(seed_i, "autoreset", k)``
     for its k-th, so results never depend on ``threads``.
     ``info`` holds each reward term as an array (with its ``_name`` mask).
+    A bad action (NaN, wrong shape) or a failing instance raises for the whole
+    step, naming the first such instance by index; the other instances have
+    stepped, so reset before going on.
     """
 
     metadata = {"autoreset_mode": AutoresetMode.NEXT_STEP, "render_modes": []}
