@@ -141,6 +141,40 @@ impl LoadedPlugin {
         let entry = entry?;
         // SAFETY: the entry takes no arguments and must return a static table or NULL.
         let table = unsafe { entry() };
+        // SAFETY: the library stays loaded forever, so the table and every
+        // pointer in it stay valid; the header makes them valid for their counts.
+        unsafe { Self::from_table(&path, &canonical, table) }
+    }
+
+    /// Checks a plugin table already in memory and copies its declarations:
+    /// every check [`LoadedPlugin::load`] makes after calling the entry
+    /// symbol, and nothing else (`load` is the file and the symbol, then this).
+    /// `path` and `canonical` name the plugin in errors and in the registry.
+    ///
+    /// Why apart from `load`: the checks are then reachable without a shared
+    /// library, so the fuzz target `plugin_table` (fuzz/) can feed them
+    /// tables whose every field comes from its input, and tests can check a
+    /// table of a plugin linked into the test binary.
+    ///
+    /// # Safety
+    /// `table` is null, or points to readable memory of at least 12 bytes and
+    /// of `table_size` bytes when `abi_major` is ours; every pointer in it is
+    /// null or valid for reads of the count it declares, strings are
+    /// NUL-terminated (no host can check this), and all of it stays valid and
+    /// unchanged while the returned plugin lives. Counts beyond the host's
+    /// limits are refused before their arrays are read, so their pointers
+    /// need not be valid for them.
+    pub unsafe fn from_table(
+        path: &Path,
+        canonical: &Path,
+        table: *const MapleEnvPlugin,
+    ) -> Result<LoadedPlugin, HostError> {
+        let path = path.to_path_buf();
+        let canonical = canonical.to_path_buf();
+        let bad = |problem: String| HostError::Invalid {
+            path: path.clone(),
+            problem,
+        };
         if table.is_null() {
             return Err(bad("maple_env_entry returned NULL".into()));
         }
@@ -148,7 +182,8 @@ impl LoadedPlugin {
             return Err(bad("maple_env_entry returned a misaligned table".into()));
         }
         // SAFETY: every version of the ABI starts the table with three u32s
-        // (abi_major, abi_minor, table_size); we read nothing else yet.
+        // (abi_major, abi_minor, table_size); we read nothing else yet (the
+        // caller's contract makes them readable).
         let [major, minor, table_size] = unsafe { table.cast::<[u32; 3]>().read() };
         if major != ABI_MAJOR {
             return Err(HostError::AbiMajor {
@@ -598,4 +633,54 @@ unsafe fn read_desc(d: &MapleEnvDesc) -> Result<EnvSpec, String> {
         reward_terms,
         max_episode_steps: d.max_episode_steps,
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The toy plugin's table, linked into this test binary (a dev-dependency).
+    fn toy_table() -> MapleEnvPlugin {
+        let table = maple_env_toy::maple_env_entry();
+        assert!(!table.is_null());
+        // SAFETY: the entry returns its static table.
+        unsafe { table.read() }
+    }
+
+    fn check(table: &MapleEnvPlugin) -> Result<LoadedPlugin, HostError> {
+        let path = Path::new("toy-copy.so");
+        // SAFETY: a copy of the toy plugin's table: its pointers are the
+        // plugin's statics, valid for the counts they declare.
+        unsafe { LoadedPlugin::from_table(path, path, table) }
+    }
+
+    #[test]
+    fn a_table_in_memory_is_checked_and_copied_as_load_does() {
+        let plugin = check(&toy_table()).expect("the toy table is valid");
+        let ids: Vec<&str> = plugin.envs().iter().map(|e| e.id.as_str()).collect();
+        assert_eq!(ids, ["PointGoal-v0", "Pendulum-v0"]);
+        assert_eq!(plugin.infos().len(), 2);
+        assert_eq!(plugin.path(), Path::new("toy-copy.so"));
+        // SAFETY: a null table is allowed by the contract, and refused.
+        let e = unsafe { LoadedPlugin::from_table(plugin.path(), plugin.path(), std::ptr::null()) }
+            .unwrap_err();
+        assert!(e.to_string().contains("returned NULL"), "{e}");
+    }
+
+    #[test]
+    fn a_broken_field_of_a_table_in_memory_is_refused_with_its_reason() {
+        let cases: [(fn(&mut MapleEnvPlugin), &str); 5] = [
+            (|t| t.abi_major = 2, "ABI"),
+            (|t| t.table_size = 8, "table_size 8 is smaller than"),
+            (|t| t.n_envs = 0, "declares no envs"),
+            (|t| t.n_envs = MAX_COUNT + 1, "implausible"),
+            (|t| t.env_info_size = 1, "env_info_size 1 differs"),
+        ];
+        for (breaks, reason) in cases {
+            let mut t = toy_table();
+            breaks(&mut t);
+            let e = check(&t).unwrap_err().to_string();
+            assert!(e.contains(reason) && e.contains("toy-copy.so"), "{reason}: {e}");
+        }
+    }
 }

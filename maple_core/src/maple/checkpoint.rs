@@ -134,6 +134,33 @@ pub(crate) fn parse(bytes: &[u8]) -> Result<Checkpoint, String> {
     serde_json::from_slice(payload).map_err(|e| format!("the payload does not parse ({e})"))
 }
 
+/// The checkpoint reader as the fuzz targets (fuzz/, feature `fuzzing`) see
+/// it: [`parse`] on `bytes` and, when they read, the bytes this build writes
+/// for what was read (so a target can check that they read back the same).
+/// The checkpoint's types stay private to the crate.
+#[cfg(feature = "fuzzing")]
+pub fn parse_for_fuzzing(bytes: &[u8]) -> Result<Vec<u8>, String> {
+    encode(&parse(bytes)?)
+}
+
+/// `payload` behind a valid checkpoint header (feature `fuzzing`): what a
+/// fuzz target feeds [`parse_for_fuzzing`] to get past the checksum and
+/// exercise the payload's reader.
+#[cfg(feature = "fuzzing")]
+pub fn frame_for_fuzzing(payload: &[u8]) -> Vec<u8> {
+    let header = Header {
+        format: FORMAT.into(),
+        version: VERSION,
+        payload_bytes: payload.len() as u64,
+        checksum: checksum(payload),
+    };
+    // A struct of strings and integers always serialises.
+    let mut bytes = serde_json::to_vec(&header).unwrap_or_default();
+    bytes.push(b'\n');
+    bytes.extend_from_slice(payload);
+    bytes
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
