@@ -15,11 +15,16 @@ const PATH: &str = "fuzz-input.json";
 fn read(bytes: &[u8]) {
     match MetaPolicy::from_bytes(bytes, PATH) {
         Ok(meta) => {
-            let again = meta.to_bytes(PATH).expect("a loaded meta-policy serialises");
+            let again = meta
+                .to_bytes(PATH)
+                .expect("a loaded meta-policy serialises");
             let back = MetaPolicy::from_bytes(&again, PATH).expect("its own bytes load");
             assert_eq!(back, meta, "a loaded meta-policy reads back unchanged");
         }
-        Err(e) => assert!(e.to_string().contains(PATH), "the error names the file: {e}"),
+        Err(e) => assert!(
+            e.to_string().contains(PATH),
+            "the error names the file: {e}"
+        ),
     }
 }
 

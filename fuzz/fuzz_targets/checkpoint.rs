@@ -12,7 +12,10 @@ use maple_core::maple::checkpoint::{frame_for_fuzzing, parse_for_fuzzing};
 fn read(bytes: &[u8]) {
     if let Ok(written) = parse_for_fuzzing(bytes) {
         let again = parse_for_fuzzing(&written).expect("a written checkpoint reads");
-        assert_eq!(again, written, "a read checkpoint is written back unchanged");
+        assert_eq!(
+            again, written,
+            "a read checkpoint is written back unchanged"
+        );
     }
 }
 

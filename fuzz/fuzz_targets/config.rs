@@ -20,8 +20,9 @@ fn registry() -> &'static Registry {
         let path = Path::new("libmaple_env_toy (linked in)");
         // SAFETY: the toy plugin is linked into this binary: its table is a
         // static that lives as long as the process.
-        let plugin = unsafe { LoadedPlugin::from_table(path, path, maple_env_toy::maple_env_entry()) }
-            .expect("the toy plugin's table is valid");
+        let plugin =
+            unsafe { LoadedPlugin::from_table(path, path, maple_env_toy::maple_env_entry()) }
+                .expect("the toy plugin's table is valid");
         let mut registry = Registry::new();
         registry.add(plugin).expect("one plugin, distinct ids");
         registry

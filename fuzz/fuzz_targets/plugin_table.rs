@@ -307,11 +307,19 @@ fn info(a: &mut Arena, i: &FakeInfo, n_task_params: u32) -> MapleEnvInfo {
     let task_param_units = match &i.units {
         None => std::ptr::null(),
         Some(units) => {
-            let n = if n_task_params <= MAX_COUNT { n_task_params as usize } else { 0 };
+            let n = if n_task_params <= MAX_COUNT {
+                n_task_params as usize
+            } else {
+                0
+            };
             let v: Vec<*const c_char> = (0..n)
                 .map(|k| units.get(k).map_or(std::ptr::null(), |s| a.str(s)))
                 .collect();
-            let p = if v.is_empty() { std::ptr::dangling() } else { v.as_ptr() };
+            let p = if v.is_empty() {
+                std::ptr::dangling()
+            } else {
+                v.as_ptr()
+            };
             a.ptrs.push(v);
             p
         }
@@ -420,7 +428,9 @@ fuzz_target!(|fake: FakeTable| {
     }
     // What a registry does with it: index by id, refuse nothing it accepted.
     let mut registry = Registry::new();
-    registry.add(plugin).expect("distinct ids within one plugin");
+    registry
+        .add(plugin)
+        .expect("distinct ids within one plugin");
     drop(registry);
     drop(buffer);
 });

@@ -51,9 +51,15 @@ fuzz_target!(|data: &[u8]| {
     );
     for i in 0..names.len() {
         let (lo, hi, d) = (lows[i], highs[i], defaults[i]);
-        assert!(lo.is_finite() && hi.is_finite() && d.is_finite(), "{options}");
+        assert!(
+            lo.is_finite() && hi.is_finite() && d.is_finite(),
+            "{options}"
+        );
         assert!(lo <= d && d <= hi, "low <= default <= high: {options}");
-        assert!(lo.abs() <= 1e4 && hi.abs() <= 1e4, "physical ranges: {options}");
+        assert!(
+            lo.abs() <= 1e4 && hi.abs() <= 1e4,
+            "physical ranges: {options}"
+        );
     }
     let Ok(base) = registry().factory(id) else {
         panic!("{id} is an env of the plugin");

@@ -669,7 +669,8 @@ mod tests {
 
     #[test]
     fn a_broken_field_of_a_table_in_memory_is_refused_with_its_reason() {
-        let cases: [(fn(&mut MapleEnvPlugin), &str); 5] = [
+        type Breaks = fn(&mut MapleEnvPlugin);
+        let cases: [(Breaks, &str); 5] = [
             (|t| t.abi_major = 2, "ABI"),
             (|t| t.table_size = 8, "table_size 8 is smaller than"),
             (|t| t.n_envs = 0, "declares no envs"),
@@ -680,7 +681,10 @@ mod tests {
             let mut t = toy_table();
             breaks(&mut t);
             let e = check(&t).unwrap_err().to_string();
-            assert!(e.contains(reason) && e.contains("toy-copy.so"), "{reason}: {e}");
+            assert!(
+                e.contains(reason) && e.contains("toy-copy.so"),
+                "{reason}: {e}"
+            );
         }
     }
 }
