@@ -166,7 +166,7 @@ fn write_files(
     curves::figure(
         &format!("Q2 on {}: test curves ({scale})", c.env),
         "iteration of the policy searches",
-        "mean return over unseen test tasks (mean ± std over seeds)",
+        "test return (mean ± std over seeds)",
         all,
     )
     .save(&c.out.join("q2_test_curve"))?;

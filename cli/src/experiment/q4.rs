@@ -168,7 +168,7 @@ pub(super) fn run(a: Q4Args) -> anyhow::Result<ExitCode> {
     curves::figure(
         &format!("Q4 on {}: fine-tuning on unseen tasks ({scale})", c.env),
         "fine-tune iteration",
-        "mean return over unseen test tasks (mean ± std over seeds)",
+        "test return (mean ± std over seeds)",
         &all,
     )
     .save(&c.out.join("q4_finetune"))?;

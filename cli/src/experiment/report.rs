@@ -352,7 +352,7 @@ pub(crate) fn curve_figure(
     per_optimizer(
         title,
         x_label,
-        "mean return over training tasks (mean ± std over seeds)",
+        "training return (mean ± std over seeds)",
         results,
         |mine| {
             distinct_by(mine, &name)

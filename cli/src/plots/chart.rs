@@ -309,8 +309,19 @@ impl Draw for Figure {
         let (pw, ph) = self.panel_size;
         let title_h = if self.title.is_empty() { 0 } else { TITLE_H };
         let legend_h = (LEGEND_TOP + LEGEND_ROW * self.legend().len() as i32) as u32;
+        // Wide enough for the title too: a one-panel figure's title is often
+        // wider than its panel and legend.
+        let title_w = if self.title.is_empty() {
+            0
+        } else {
+            let font = (FONT, 22).into_font();
+            let (w, _) = font
+                .box_size(&self.title)
+                .map_err(|e| anyhow::anyhow!("cannot measure `{}`: {e}", self.title))?;
+            w + 40
+        };
         Ok((
-            cols as u32 * pw + self.legend_width()?,
+            (cols as u32 * pw + self.legend_width()?).max(title_w),
             title_h + (rows as u32 * ph).max(legend_h),
         ))
     }
