@@ -70,16 +70,22 @@ pub(crate) fn save(path: &Path, ckpt: &Checkpoint) -> Result<(), String> {
 /// The bytes of the file: header line, then payload.
 pub(crate) fn encode(ckpt: &Checkpoint) -> Result<Vec<u8>, String> {
     let payload = serde_json::to_vec(ckpt).map_err(|e| e.to_string())?;
+    Ok(frame(&payload))
+}
+
+/// `payload` behind its header line (format, version, length, checksum).
+fn frame(payload: &[u8]) -> Vec<u8> {
     let header = Header {
         format: FORMAT.into(),
         version: VERSION,
         payload_bytes: payload.len() as u64,
-        checksum: checksum(&payload),
+        checksum: checksum(payload),
     };
-    let mut bytes = serde_json::to_vec(&header).map_err(|e| e.to_string())?;
+    // A struct of strings and integers always serialises.
+    let mut bytes = serde_json::to_vec(&header).unwrap_or_default();
     bytes.push(b'\n');
-    bytes.extend_from_slice(&payload);
-    Ok(bytes)
+    bytes.extend_from_slice(payload);
+    bytes
 }
 
 /// Read a checkpoint's bytes, checking format, version, length and checksum;
@@ -148,17 +154,7 @@ pub fn parse_for_fuzzing(bytes: &[u8]) -> Result<Vec<u8>, String> {
 /// exercise the payload's reader.
 #[cfg(feature = "fuzzing")]
 pub fn frame_for_fuzzing(payload: &[u8]) -> Vec<u8> {
-    let header = Header {
-        format: FORMAT.into(),
-        version: VERSION,
-        payload_bytes: payload.len() as u64,
-        checksum: checksum(payload),
-    };
-    // A struct of strings and integers always serialises.
-    let mut bytes = serde_json::to_vec(&header).unwrap_or_default();
-    bytes.push(b'\n');
-    bytes.extend_from_slice(payload);
-    bytes
+    frame(payload)
 }
 
 #[cfg(test)]
