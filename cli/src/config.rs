@@ -462,6 +462,7 @@ impl RunConfig {
                 id: self.env.clone(),
                 options,
                 spec_override,
+                plugin: crate::distributed::plugin_file(registry, &self.env),
             }
         };
         match &self.task_params {

@@ -66,7 +66,7 @@ pub(crate) struct RecordedPlugin {
 }
 
 /// The checksum of a plugin file.
-fn file_checksum(path: &Path) -> anyhow::Result<String> {
+pub(crate) fn file_checksum(path: &Path) -> anyhow::Result<String> {
     let bytes = std::fs::read(path)
         .with_context(|| format!("cannot read plugin file {}", path.display()))?;
     Ok(maple_core::artifact::checksum(&bytes))

@@ -100,12 +100,59 @@ impl EpisodeBatch {
         Ok(())
     }
 
-    /// The same batch restricted to jobs `range` (what one rank runs).
+    /// The same batch restricted to jobs `range` (what one rank runs), with
+    /// only the candidates and normalisers those jobs use, renumbered in order
+    /// of first use. Each job still runs the same policy, parameters,
+    /// normaliser, task and seed, so its result is the same bits; a rank is
+    /// sent its share of a population, not all of it (CMA-ES on a 64×64
+    /// policy: λ ≈ 29 candidates of 5,600 parameters, 1.3 MB per rank).
+    /// A job with an index out of range keeps every candidate, so that
+    /// [`EpisodeBatch::check`] refuses the batch as it would the whole.
     pub fn slice(&self, range: std::ops::Range<usize>) -> EpisodeBatch {
-        EpisodeBatch {
+        let jobs = &self.jobs[range];
+        let all = || EpisodeBatch {
             candidates: self.candidates.clone(),
             normalizers: self.normalizers.clone(),
-            jobs: self.jobs[range].to_vec(),
+            jobs: jobs.to_vec(),
+            actions: self.actions.clone(),
+            record: self.record,
+            collect_stats: self.collect_stats,
+        };
+        let mut cand_new = vec![u32::MAX; self.candidates.len()];
+        let mut norm_new = vec![usize::MAX; self.normalizers.len()];
+        let mut candidates = Vec::new();
+        let mut normalizers = Vec::new();
+        let mut kept = Vec::with_capacity(jobs.len());
+        for job in jobs {
+            let Some(c) = self.candidates.get(job.candidate as usize) else {
+                return all();
+            };
+            let Some(&n) = norm_new.get(c.normalizer) else {
+                return all();
+            };
+            if cand_new[job.candidate as usize] == u32::MAX {
+                let n = if n == usize::MAX {
+                    norm_new[c.normalizer] = normalizers.len();
+                    normalizers.push(self.normalizers[c.normalizer].clone());
+                    normalizers.len() - 1
+                } else {
+                    n
+                };
+                cand_new[job.candidate as usize] = candidates.len() as u32;
+                candidates.push(Candidate {
+                    normalizer: n,
+                    ..c.clone()
+                });
+            }
+            kept.push(EpisodeJob {
+                candidate: cand_new[job.candidate as usize],
+                ..*job
+            });
+        }
+        EpisodeBatch {
+            candidates,
+            normalizers,
+            jobs: kept,
             actions: self.actions.clone(),
             record: self.record,
             collect_stats: self.collect_stats,
@@ -192,4 +239,94 @@ pub fn run_job(
 /// The runner for task sets of `factory`: its own, or [`LocalRunner`].
 pub fn runner_for(factory: &Arc<dyn EnvFactory>) -> Arc<dyn EpisodeRunner> {
     factory.runner().unwrap_or_else(|| Arc::new(LocalRunner))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::policy::{PolicyArch, RunningStats};
+
+    fn normalizer(x: f64) -> ObsNormalizer {
+        let mut n = ObsNormalizer::new(2, true);
+        let mut s = RunningStats::new(2);
+        s.push(&[x, -x]);
+        n.update(&s);
+        n
+    }
+
+    /// Every job of a slice runs what it ran in the whole batch, and a slice
+    /// carries only the candidates and normalisers its jobs use.
+    #[test]
+    fn a_slice_keeps_what_its_jobs_run_and_nothing_else() {
+        let policy = Policy::new(PolicyArch::Linear, 2, 0, 1);
+        let candidates = (0..5)
+            .map(|i| Candidate {
+                policy: policy.clone(),
+                params: vec![i as f64; policy.n_params()],
+                normalizer: i % 3,
+            })
+            .collect();
+        let jobs = [4u32, 4, 1, 3, 1, 0, 2]
+            .iter()
+            .enumerate()
+            .map(|(k, &c)| EpisodeJob {
+                candidate: c,
+                task: k as u32 % 2,
+                seed: 100 + k as u64,
+            })
+            .collect();
+        let batch = EpisodeBatch {
+            candidates,
+            normalizers: vec![normalizer(1.0), normalizer(2.0), normalizer(3.0)],
+            jobs,
+            actions: ActionMode::Deterministic,
+            record: false,
+            collect_stats: true,
+        };
+        let runs = |b: &EpisodeBatch, j: &EpisodeJob| {
+            let c = &b.candidates[j.candidate as usize];
+            (
+                c.params.clone(),
+                b.normalizers[c.normalizer].clone(),
+                j.task,
+                j.seed,
+            )
+        };
+        for range in [0..7, 0..2, 1..4, 3..7, 6..7, 2..2] {
+            let part = batch.slice(range.clone());
+            part.check(2).unwrap();
+            assert_eq!(part.jobs.len(), range.len());
+            for (k, j) in part.jobs.iter().enumerate() {
+                assert_eq!(runs(&part, j), runs(&batch, &batch.jobs[range.start + k]));
+            }
+            let mut used: Vec<u32> = batch.jobs[range].iter().map(|j| j.candidate).collect();
+            used.sort_unstable();
+            used.dedup();
+            assert_eq!(
+                part.candidates.len(),
+                used.len(),
+                "only the candidates used"
+            );
+            let mut norms: Vec<usize> = used
+                .iter()
+                .map(|&c| batch.candidates[c as usize].normalizer)
+                .collect();
+            norms.sort_unstable();
+            norms.dedup();
+            assert_eq!(
+                part.normalizers.len(),
+                norms.len(),
+                "only the normalisers used"
+            );
+        }
+        assert_eq!(
+            batch.slice(0..2).candidates.len(),
+            1,
+            "jobs 0 and 1 share candidate 4"
+        );
+        // An index out of range survives slicing, for check to refuse.
+        let mut bad = batch.clone();
+        bad.jobs[1].candidate = 9;
+        assert!(bad.slice(0..3).check(2).is_err());
+    }
 }

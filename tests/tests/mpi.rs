@@ -28,9 +28,15 @@ fn a_hung_or_killed_rank_ends_the_job_and_the_run_resumes_on_other_rank_counts()
     skip("a_hung_or_killed_rank_ends_the_job_and_the_run_resumes_on_other_rank_counts");
 }
 
+#[cfg(not(feature = "mpi"))]
+#[test]
+fn a_run_on_a_third_party_plugin_reuses_and_resumes_on_ranks_from_its_plugins_json() {
+    skip("a_run_on_a_third_party_plugin_reuses_and_resumes_on_ranks_from_its_plugins_json");
+}
+
 #[cfg(feature = "mpi")]
 mod with_mpi {
-    use maple_tests::{maple, maple_bin, run, temp_dir};
+    use maple_tests::{compile_c_plugin, maple, maple_bin, run, temp_dir};
     use serde_json::Value;
     use std::collections::BTreeMap;
     use std::path::{Path, PathBuf};
@@ -375,5 +381,129 @@ mod with_mpi {
         let (out, _, stderr) = run(maple(&["train", "--resume", killed.to_str().unwrap()]));
         assert!(out.status.success(), "plain resume failed: {stderr}");
         assert_same_folder(&whole, &killed, "killed at 2 ranks, resumed on 1");
+    }
+
+    /// Worker ranks take a run folder's plugin from rank 0 (plugins.json), not
+    /// only from `--plugin`: `--resume` and reuse of a run on a plugin the
+    /// command line does not name give the plain run's results on 2 ranks, and
+    /// a worker whose plugin file differs from rank 0's is refused.
+    #[test]
+    fn a_run_on_a_third_party_plugin_reuses_and_resumes_on_ranks_from_its_plugins_json() {
+        let tmp = temp_dir();
+        let lib = compile_c_plugin(
+            "env_plugins/examples/c_point_mass/point_mass.c",
+            tmp.path(),
+            "libthird_party_point_mass.so",
+            &[],
+        );
+        let config = checkpoint_config(tmp.path());
+        // Long enough to be interrupted in group training.
+        let train = |dir: &Path| {
+            let mut a = train_args(dir, "racos", "1", &config);
+            a[2] = "CPointMass-v0".into();
+            let i = a.iter().position(|s| s == "--iterations").unwrap();
+            a[i + 1] = "150".into();
+            a.extend(["--plugin".into(), lib.to_str().unwrap().into()]);
+            a
+        };
+        let reuse = |dir: &Path| {
+            [
+                "reuse",
+                "--run",
+                dir.to_str().unwrap(),
+                "--test-tasks",
+                "3",
+                "--json",
+            ]
+            .map(String::from)
+            .to_vec()
+        };
+        let whole = tmp.path().join("whole");
+        let (out, _, stderr) = run(maple(&strs(&train(&whole))));
+        assert!(out.status.success(), "plain run failed: {stderr}");
+
+        // The same run killed (no MPI) in group training, then resumed and
+        // reused on 2 ranks with no --plugin: the plugin comes from plugins.json.
+        let cut = tmp.path().join("cut");
+        let mut child = maple(&strs(&train(&cut)))
+            .stdout(Stdio::null())
+            .stderr(Stdio::null())
+            .spawn()
+            .unwrap();
+        let start = Instant::now();
+        while !std::fs::read_to_string(cut.join("log.jsonl"))
+            .unwrap_or_default()
+            .contains("\"run\":\"group-0\"")
+        {
+            assert!(
+                child.try_wait().unwrap().is_none(),
+                "the run ended before the kill"
+            );
+            assert!(
+                start.elapsed() < Duration::from_secs(120),
+                "never reached group training"
+            );
+            std::thread::sleep(Duration::from_millis(5));
+        }
+        child.kill().unwrap();
+        child.wait().unwrap();
+        let (out, stdout, stderr) = run(mpirun(2, &["train", "--resume", cut.to_str().unwrap()]));
+        assert!(
+            out.status.success(),
+            "resume on 2 ranks without --plugin failed: {stdout}\n{stderr}"
+        );
+        assert_same_folder(
+            &whole,
+            &cut,
+            "killed plain, resumed on 2 ranks from plugins.json",
+        );
+        let (out, plain_scores, stderr) = run(maple(&strs(&reuse(&whole))));
+        assert!(out.status.success(), "plain reuse failed: {stderr}");
+        let (out, ranks_scores, stderr) = run(mpirun(2, &strs(&reuse(&cut))));
+        assert!(
+            out.status.success(),
+            "reuse on 2 ranks without --plugin failed: {ranks_scores}\n{stderr}"
+        );
+        let scores = |text: &str, dir: &Path| {
+            let mut v: Value = serde_json::from_str(text).expect("reuse --json prints JSON");
+            strip_json(&mut v);
+            v.to_string().replace(dir.to_str().unwrap(), "RUN")
+        };
+        assert_eq!(
+            scores(&plain_scores, &whole),
+            scores(&ranks_scores, &cut),
+            "reuse scores the same on 2 ranks"
+        );
+
+        // Rank 1 alone finds another build of the plugin first (MPMD: the
+        // second app context runs with its own MAPLE_PLUGIN_PATH): refused.
+        let other = tmp.path().join("other");
+        std::fs::create_dir(&other).unwrap();
+        let mut bytes = std::fs::read(&lib).unwrap();
+        bytes.extend_from_slice(b"another build");
+        std::fs::write(other.join("libmaple_env_point_mass_copy.so"), &bytes).unwrap();
+        let args = reuse(&cut);
+        let mut mpmd = Command::new("mpirun");
+        mpmd.args([
+            "--allow-run-as-root",
+            "--oversubscribe",
+            "--bind-to",
+            "none",
+            "-np",
+            "1",
+        ])
+        .arg(maple_bin())
+        .args(&args)
+        .args([":", "-np", "1", "env"])
+        .arg(format!("MAPLE_PLUGIN_PATH={}", other.display()))
+        .arg(maple_bin())
+        .args(&args)
+        .env_remove("MAPLE_PLUGIN_PATH");
+        let (out, _, stderr) = run(mpmd);
+        assert!(!out.status.success(), "a differing worker plugin must fail");
+        assert!(
+            stderr.contains("rank 1") && stderr.contains("differs from rank 0"),
+            "names the rank and the cause: {stderr}"
+        );
     }
 }

@@ -46,12 +46,46 @@ impl Cluster {
     pub fn finish(self) {}
 }
 
-/// How a worker rank rebuilds an env factory: what `Registry::factory_with_options` takes.
+/// How a worker rank rebuilds an env factory: what `Registry::factory_with_options` takes,
+/// and the plugin file rank 0 takes the env from.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct EnvSource {
     pub id: String,
     pub options: Option<String>,
     pub spec_override: Option<EnvSpec>,
+    /// Rank 0's plugin file for `id` (set only in an MPI job, see [`plugin_file`]).
+    pub plugin: Option<PluginFile>,
+}
+
+/// A plugin file as rank 0 loaded it: a worker loads the same file (a plugin
+/// rank 0 found in a run folder's plugins.json, not on the command line) and
+/// refuses one whose bytes differ, since another build may compute other bits.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct PluginFile {
+    pub path: std::path::PathBuf,
+    /// As plugins.json records it (FNV-1a 64 of the file, hex).
+    pub checksum: String,
+}
+
+/// The plugin file `registry` takes env `id` from, with its checksum, when
+/// this process is rank 0 of an MPI job; `None` otherwise (a plain run reads
+/// no file it does not need).
+pub fn plugin_file(registry: &maple_env_host::Registry, id: &str) -> Option<PluginFile> {
+    #[cfg(feature = "mpi")]
+    {
+        if !mpi_runner::is_root_of_many() {
+            return None;
+        }
+        let entry = registry.envs().into_iter().find(|e| e.spec.id == id)?;
+        let path = std::fs::canonicalize(&entry.plugin_path).unwrap_or(entry.plugin_path);
+        let checksum = crate::plugins::file_checksum(&path).ok()?;
+        Some(PluginFile { path, checksum })
+    }
+    #[cfg(not(feature = "mpi"))]
+    {
+        let _ = (registry, id);
+        None
+    }
 }
 
 /// `factory`, with its batches spread over the MPI ranks when this process is

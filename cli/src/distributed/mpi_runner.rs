@@ -16,8 +16,8 @@
 //! MPI is process-wide by nature (one `MPI_Init` per process), so the cluster's
 //! size and settings live in one `OnceLock`, set once by [`Cluster::start`].
 
-use super::EnvSource;
 use super::wire::{self, BatchMsg, BatchMsgRef, ResultMsg, TAG_BATCH, TAG_RESULT, TAG_STOP};
+use super::{EnvSource, PluginFile};
 use maple_core::env::{Env, EnvError, EnvFactory, EnvSpec};
 use maple_core::rollout::{Task, TaskSet};
 use maple_core::runner::{EpisodeBatch, EpisodeResult, EpisodeRunner, run_local};
@@ -122,7 +122,6 @@ impl Cluster {
     pub fn serve(self, plugins: &crate::plugins::PluginArgs) {
         let registry = crate::plugins::registry(plugins).map_err(|e| format!("{e:#}"));
         let mut worker = Worker {
-            rank: self.rank,
             registry,
             factories: HashMap::new(),
             sets: HashMap::new(),
@@ -152,7 +151,7 @@ impl Cluster {
                 })
                 .unwrap_or_default()
             });
-            send_polling(&world, 0, &bytes, TAG_RESULT, None);
+            send_polling(&world, 0, &bytes, TAG_RESULT);
         }
         drop(self);
     }
@@ -170,6 +169,11 @@ impl Cluster {
         }
         drop(self);
     }
+}
+
+/// True on rank 0 of a job of several ranks (after [`Cluster::start`]).
+pub fn is_root_of_many() -> bool {
+    JOB.get().is_some()
 }
 
 /// `factory` with batches spread over the ranks when this is rank 0 of several.
@@ -246,9 +250,7 @@ impl EpisodeRunner for MpiRunner {
             sent.push((r, bytes));
         }
         let deadline = t0 + job.timeout;
-        for (r, bytes) in &sent {
-            send_polling(&world, *r, bytes, TAG_BATCH, Some((deadline, job.timeout)));
-        }
+        send_all_polling(&world, &sent, (deadline, job.timeout));
         let t_sent = Instant::now();
         let mut results = run_local(tasks, &batch.slice(range(0)))?;
         let t_local = Instant::now();
@@ -319,30 +321,53 @@ fn die(r: usize, what: &str, timeout: Duration) -> ! {
     SimpleCommunicator::world().abort(3)
 }
 
-/// Send `bytes` to rank `to`, polling for completion with short sleeps (an
-/// idle wait spins no core); with a deadline, a rank that does not take the
-/// message in time ends the job.
-fn send_polling(
-    world: &SimpleCommunicator,
-    to: usize,
-    bytes: &[u8],
-    tag: i32,
-    deadline: Option<(Instant, Duration)>,
-) {
+/// A worker's answer to rank 0, polling for completion with short sleeps (an
+/// idle wait spins no core). No deadline: rank 0 watches its own.
+fn send_polling(world: &SimpleCommunicator, to: usize, bytes: &[u8], tag: i32) {
     let dest = world.process_at_rank(to as i32);
     mpi::request::scope(|scope| {
         let mut req = dest.immediate_send_with_tag(scope, bytes, tag);
         let mut wait = Backoff::new();
+        while let Err(r) = req.test() {
+            req = r;
+            wait.pause();
+        }
+    });
+}
+
+/// Send every rank its batch at once (all sends posted, then polled
+/// together: the ranks take their batches in parallel, not one after the
+/// other); a rank that has not taken its batch by the deadline ends the job.
+fn send_all_polling(
+    world: &SimpleCommunicator,
+    sent: &[(usize, Vec<u8>)],
+    (deadline, timeout): (Instant, Duration),
+) {
+    mpi::request::scope(|scope| {
+        let mut pending: Vec<_> = sent
+            .iter()
+            .map(|(r, bytes)| {
+                let req = world.process_at_rank(*r as i32).immediate_send_with_tag(
+                    scope,
+                    &bytes[..],
+                    TAG_BATCH,
+                );
+                (*r, Some(req))
+            })
+            .collect();
+        let mut wait = Backoff::new();
         loop {
-            match req.test() {
-                Ok(_) => return,
-                Err(r) => req = r,
+            for (_, slot) in pending.iter_mut() {
+                if let Some(req) = slot.take() {
+                    *slot = req.test().err();
+                }
             }
-            if let Some((d, timeout)) = deadline
-                && Instant::now() > d
-            {
-                // Aborting inside the scope: the request is never dropped unfinished.
-                die(to, "did not take its batch", timeout);
+            let Some(&(r, _)) = pending.iter().find(|(_, slot)| slot.is_some()) else {
+                return;
+            };
+            if Instant::now() > deadline {
+                // Aborting inside the scope: no request is dropped unfinished.
+                die(r, "did not take its batch", timeout);
             }
             wait.pause();
         }
@@ -369,7 +394,6 @@ impl Backoff {
 /// A worker rank's caches: factories by env source, task sets (with their env
 /// pools) by content, rayon pools by size.
 struct Worker {
-    rank: usize,
     registry: Result<maple_env_host::Registry, String>,
     factories: HashMap<Vec<u8>, Arc<dyn EnvFactory>>,
     sets: HashMap<Vec<u8>, Arc<TaskSet>>,
@@ -393,9 +417,8 @@ impl Worker {
             }
         };
         let id = msg.id;
-        let results = self
-            .run(msg)
-            .map_err(|e| format!("rank {}: {e}", self.rank));
+        // Rank 0 names the rank when it prints the error.
+        let results = self.run(msg);
         ResultMsg { id, results }
     }
 
@@ -415,11 +438,49 @@ impl Worker {
             .map_err(|e| e.to_string())
     }
 
+    /// Make env `id` come from the file rank 0 takes it from: load `file` when
+    /// no plugin of this rank provides `id` (rank 0 found it in a run folder's
+    /// plugins.json), and refuse a plugin whose bytes differ from rank 0's.
+    fn load_plugin_of(&mut self, id: &str, file: &PluginFile) -> Result<(), String> {
+        let registry = self.registry.as_mut().map_err(|e| e.clone())?;
+        let loaded = registry.envs().into_iter().find(|e| e.spec.id == id);
+        let path = match &loaded {
+            Some(e) => e.plugin_path.clone(),
+            None => file.path.clone(),
+        };
+        let checksum = crate::plugins::file_checksum(&path).map_err(|e| {
+            format!(
+                "cannot check plugin {} against rank 0's {} for env {id} ({e:#}); every rank \
+                 needs rank 0's plugin at the same path",
+                path.display(),
+                file.path.display()
+            )
+        })?;
+        if checksum != file.checksum {
+            return Err(format!(
+                "env {id}: this rank's plugin {} (checksum {checksum}) differs from rank 0's {} \
+                 (checksum {}); every rank must load the same build",
+                path.display(),
+                file.path.display(),
+                file.checksum
+            ));
+        }
+        if loaded.is_none() {
+            registry
+                .add_path(&file.path)
+                .map_err(|e| format!("loading rank 0's plugin {}: {e}", file.path.display()))?;
+        }
+        Ok(())
+    }
+
     fn task_set(&mut self, env: &EnvSource, tasks: Vec<Task>) -> Result<Arc<TaskSet>, String> {
         let env_key = wire::encode(env)?;
         let factory = match self.factories.get(&env_key) {
             Some(f) => f.clone(),
             None => {
+                if let Some(file) = &env.plugin {
+                    self.load_plugin_of(&env.id, file)?;
+                }
                 let registry = self.registry.as_ref().map_err(Clone::clone)?;
                 let f = registry
                     .factory_with_options(

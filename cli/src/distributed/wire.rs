@@ -96,6 +96,10 @@ mod tests {
             id: "PointGoal-v0".into(),
             options: Some("{}".into()),
             spec_override: None,
+            plugin: Some(crate::distributed::PluginFile {
+                path: "/opt/plugins/libmaple_env_toy.so".into(),
+                checksum: "0123456789abcdef".into(),
+            }),
         };
         let tasks = vec![Task {
             params: awkward.to_vec(),
