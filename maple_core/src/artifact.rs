@@ -359,7 +359,7 @@ fn check_distribution(d: &TaskDistribution) -> Result<(), String> {
 
 /// One stored policy: sizes bounded, parameters finite and as many as the
 /// network needs, the normaliser as wide as the observation.
-fn check_trained(p: &TrainedPolicy) -> Result<(), String> {
+pub(crate) fn check_trained(p: &TrainedPolicy) -> Result<(), String> {
     use crate::policy::PolicyArch;
     let net = &p.policy;
     let hidden: &[usize] = match &net.arch {

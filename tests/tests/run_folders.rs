@@ -388,6 +388,104 @@ fn issue_10_an_edited_checkpoint_or_config_is_refused_naming_the_file() {
     assert!(out.status.success(), "{e}");
 }
 
+/// A checkpoint file around `payload`, with a correct header (what an edit
+/// that also fixes the checksum leaves).
+fn rechecksummed(payload: &Value) -> Vec<u8> {
+    let body = serde_json::to_vec(payload).unwrap();
+    let header = serde_json::json!({
+        "format": "maple-checkpoint",
+        "version": 2,
+        "payload_bytes": body.len(),
+        "checksum": maple_core::artifact::checksum(&body),
+    });
+    let mut bytes = serde_json::to_vec(&header).unwrap();
+    bytes.push(b'\n');
+    bytes.extend(body);
+    bytes
+}
+
+/// Fields of a checkpoint whose lengths later code indexes by (a policy's
+/// parameters, a normaliser, the reward matrix, an optimizer's points): one
+/// element too few or too many, with the checksum fixed, is refused at
+/// resume with a message naming the file, never a panic (these panicked or
+/// were used silently before) and never a changed result.
+#[test]
+fn issue_10_a_rechecksummed_checkpoint_with_wrong_lengths_is_refused() {
+    let tmp = temp_dir();
+    let cfg = every_iteration(tmp.path());
+    for optimizer in ["cmaes", "racos"] {
+        let dir = tmp.path().join(optimizer);
+        let args = train_args(
+            &dir,
+            &cfg,
+            &[
+                "--optimizer",
+                optimizer,
+                "--method",
+                "maple-r",
+                "--iterations",
+                "60",
+            ],
+        );
+        let mut child = spawn(&args);
+        let start = Instant::now();
+        while !std::fs::read_to_string(dir.join("log.jsonl"))
+            .unwrap_or_default()
+            .contains("\"run\":\"group-0\",\"iteration\":2,")
+        {
+            assert!(
+                child.try_wait().unwrap().is_none(),
+                "ended before group training"
+            );
+            assert!(start.elapsed() < Duration::from_secs(120));
+            std::thread::sleep(Duration::from_millis(2));
+        }
+        signal(&mut child, "KILL");
+        let ckpt = dir.join("checkpoint.json");
+        let good = std::fs::read(&ckpt).unwrap();
+        let nl = good.iter().position(|&b| b == b'\n').unwrap();
+        let payload: Value = serde_json::from_slice(&good[nl + 1..]).unwrap();
+        assert!(payload["current"].is_object(), "killed inside a search");
+        let state = if optimizer == "cmaes" {
+            "/current/optimizer/dist/mean"
+        } else {
+            "/current/optimizer/data/negatives/0/x"
+        };
+        for (pointer, says) in [
+            ("/completed/prototype-0/policy/params", "prototype-0"),
+            (
+                "/completed/prototype-1/policy/normalizer/mean",
+                "normaliser",
+            ),
+            ("/reward_matrix/returns/2", "reward matrix"),
+            ("/current/problem/normalizer/mean", "normaliser"),
+            ("/current/problem/pending/m2", "pending statistics"),
+            ("/current/problem/best/params", "best candidate"),
+            (state, optimizer),
+        ] {
+            for grow in [false, true] {
+                let mut edited = payload.clone();
+                let list = edited
+                    .pointer_mut(pointer)
+                    .and_then(Value::as_array_mut)
+                    .unwrap_or_else(|| panic!("{pointer} in the checkpoint"));
+                if grow {
+                    list.push(list[0].clone());
+                } else {
+                    list.pop();
+                }
+                std::fs::write(&ckpt, rechecksummed(&edited)).unwrap();
+                let e = refused(&["train", "--resume", s(&dir)]);
+                assert!(e.contains(says), "{optimizer} {pointer} (grow {grow}): {e}");
+            }
+        }
+        // The untouched checkpoint, re-framed the same way, still resumes.
+        std::fs::write(&ckpt, rechecksummed(&payload)).unwrap();
+        let (out, _, e) = resume(&dir, &[]);
+        assert!(out.status.success(), "{e}");
+    }
+}
+
 #[test]
 fn issue_10_the_log_after_a_resume_is_that_of_an_uninterrupted_run() {
     let tmp = temp_dir();

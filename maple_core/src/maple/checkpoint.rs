@@ -137,7 +137,72 @@ pub(crate) fn parse(bytes: &[u8]) -> Result<Checkpoint, String> {
                     (damaged or edited); restore it or start the run again"
             .into());
     }
-    serde_json::from_slice(payload).map_err(|e| format!("the payload does not parse ({e})"))
+    let ckpt: Checkpoint =
+        serde_json::from_slice(payload).map_err(|e| format!("the payload does not parse ({e})"))?;
+    ckpt.check().map_err(|e| {
+        format!("{e}: the checkpoint is internally inconsistent (edited and re-checksummed?)")
+    })?;
+    Ok(ckpt)
+}
+
+impl Checkpoint {
+    /// What holds inside any checkpoint this build writes, so that nothing
+    /// read from one can index past a vector later: every stored policy as
+    /// the meta-policy reader checks it (parameters as many as the network
+    /// needs, finite, normaliser as wide as the observation), the problem
+    /// state's normaliser, statistics and best candidate of one width, and a
+    /// square reward matrix. What must also match the run (the policy shape of
+    /// each search, m) is checked where the search or matrix is used.
+    fn check(&self) -> Result<(), String> {
+        for (label, done) in &self.searches {
+            crate::artifact::check_trained(&done.policy)
+                .map_err(|e| format!("search {label}: {e}"))?;
+            check_snapshots(label, &done.snapshots)?;
+        }
+        if let Some(cur) = &self.current {
+            let label = &cur.label;
+            check_snapshots(label, &cur.snapshots)?;
+            let p = &cur.problem;
+            let Some(d) = p.normalizer.consistent_dim() else {
+                return Err(format!(
+                    "search {label}: the normaliser's vectors differ in length"
+                ));
+            };
+            if p.pending.mean.len() != d || p.pending.m2.len() != d {
+                return Err(format!(
+                    "search {label}: pending statistics do not have the normaliser's {d} coordinates"
+                ));
+            }
+            if let Some(best) = &p.best {
+                if best.normalizer.consistent_dim() != Some(d) {
+                    return Err(format!(
+                        "search {label}: the best candidate's normaliser does not have {d} coordinates"
+                    ));
+                }
+                if best.params.iter().any(|v| !v.is_finite()) {
+                    return Err(format!("search {label}: the best candidate is not finite"));
+                }
+            }
+        }
+        if let Some(r) = &self.reward_matrix {
+            let m = r.returns.len();
+            if let Some(i) = r.returns.iter().position(|row| row.len() != m) {
+                return Err(format!(
+                    "reward matrix row {i} has {} entries, the matrix has {m} rows",
+                    r.returns[i].len()
+                ));
+            }
+        }
+        Ok(())
+    }
+}
+
+fn check_snapshots(label: &str, snaps: &[super::snapshots::PolicySnapshot]) -> Result<(), String> {
+    for s in snaps {
+        crate::artifact::check_trained(&s.policy)
+            .map_err(|e| format!("search {label}, snapshot {}: {e}", s.iteration))?;
+    }
+    Ok(())
 }
 
 /// The checkpoint reader as the fuzz targets (fuzz/, feature `fuzzing`) see

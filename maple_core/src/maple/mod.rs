@@ -375,7 +375,7 @@ impl<'a> Trainer<'a> {
             reporter.stage("reward matrix");
             let t0 = Instant::now();
             let all = tasks::task_set(&factory, &train, vec![Vec::new(); m]);
-            let matrix = self.run.reward_matrix(|| {
+            let matrix = self.run.reward_matrix(m, || {
                 Ok(RewardMatrix::evaluate(
                     &all,
                     &prototypes,

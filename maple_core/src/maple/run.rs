@@ -258,12 +258,24 @@ impl<'a> Run<'a> {
         Ok(true)
     }
 
-    /// The reward matrix, evaluated once per run (checkpointed).
+    /// The reward matrix of `m` tasks, evaluated once per run (checkpointed;
+    /// a checkpointed one of another size is refused).
     pub fn reward_matrix(
         &mut self,
+        m: usize,
         evaluate: impl FnOnce() -> Result<RewardMatrix, MapleError>,
     ) -> Result<RewardMatrix, MapleError> {
         if let Some(r) = &self.checkpoint.reward_matrix {
+            if r.returns.len() != m {
+                return Err(MapleError::Checkpoint {
+                    path: self.checkpoint_path().display().to_string(),
+                    detail: format!(
+                        "its reward matrix has {} rows, the run has {m} training tasks: the \
+                         checkpoint does not fit this run",
+                        r.returns.len()
+                    ),
+                });
+            }
             return Ok(r.clone());
         }
         let r = evaluate()?;
@@ -287,7 +299,16 @@ impl<'a> Run<'a> {
         reporter: &mut dyn Reporter,
     ) -> Result<CompletedSearch, MapleError> {
         let label = spec.label;
+        let ckpt_path = self.checkpoint_path().display().to_string();
+        let ckpt_err = |detail: String| MapleError::Checkpoint {
+            path: ckpt_path.clone(),
+            detail: format!("search {label}: {detail}: the checkpoint does not fit this run"),
+        };
+        let same_net = |p: &TrainedPolicy| p.policy == spec.policy;
         if let Some(done) = self.checkpoint.searches.get(label) {
+            if !same_net(&done.policy) || !done.snapshots.iter().all(|s| same_net(&s.policy)) {
+                return Err(ckpt_err("its policy has another network shape".into()));
+            }
             return Ok(done.clone());
         }
         let search_err = |source| MapleError::Search {
@@ -317,6 +338,22 @@ impl<'a> Run<'a> {
         let resumed = self.checkpoint.current.take_if(|cur| cur.label == label);
         let (history, kept) = match resumed {
             Some(cur) => {
+                // The checkpoint is consistent in itself (checkpoint::parse); here it must
+                // also fit this search's network.
+                let obs = spec.policy.obs_dim;
+                if cur.problem.normalizer.consistent_dim() != Some(obs) {
+                    return Err(ckpt_err(format!(
+                        "its normaliser does not have the observation's {obs} coordinates"
+                    )));
+                }
+                if let Some(best) = &cur.problem.best {
+                    spec.policy
+                        .check_params(&best.params)
+                        .map_err(|e| ckpt_err(format!("its best candidate: {e}")))?;
+                }
+                if !cur.snapshots.iter().all(|s| same_net(&s.policy)) {
+                    return Err(ckpt_err("a snapshot has another network shape".into()));
+                }
                 optimizer.load_state(cur.optimizer).map_err(search_err)?;
                 problem.restore(cur.problem);
                 (cur.history, cur.snapshots)
@@ -377,6 +414,12 @@ impl<'a> Run<'a> {
             .optimize(optimizer.as_mut(), &mut problem)
             .map_err(search_err)?;
         log.reporter.end_run(label);
+        // Every candidate was checked against the dimension before it was
+        // scored; an optimizer's own record of its best (restored from a
+        // checkpoint) is checked here, before it is stored as a policy.
+        spec.policy
+            .check_params(&result.best_params)
+            .map_err(|e| ckpt_err(format!("the optimizer's solution: {e}")))?;
         let completed = CompletedSearch {
             policy: TrainedPolicy {
                 policy: spec.policy,

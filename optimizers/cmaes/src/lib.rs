@@ -750,6 +750,15 @@ impl Optimizer for CmaEs {
             )));
         }
         let rng = saved.rng.load()?;
+        if let (Some(d), Some(b)) = (&saved.dist, &saved.best)
+            && b.x.len() != d.n
+        {
+            return Err(SearchError::State(format!(
+                "cmaes state: the best point has {} coordinates, the distribution {}",
+                b.x.len(),
+                d.n
+            )));
+        }
         let dist = saved.dist.map(Dist::load).transpose()?;
         self.rng = rng;
         self.dist = dist;

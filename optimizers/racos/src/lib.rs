@@ -797,6 +797,24 @@ impl Optimizer for Racos {
                 "racos state: set sizes differ from this optimizer's config".into(),
             ));
         }
+        // Every point and both bounds of one dimension, each bound pair ordered:
+        // sampling indexes the points by the bounds' coordinates.
+        if let Some(d) = &saved.data {
+            let n = d.lo.len();
+            let points = d.positives.iter().chain(&d.negatives).chain([&d.best]);
+            if n == 0
+                || d.hi.len() != n
+                || d.lo
+                    .iter()
+                    .zip(&d.hi)
+                    .any(|(l, h)| l.is_nan() || h.is_nan() || l > h)
+                || points.clone().any(|p| p.x.len() != n)
+            {
+                return Err(SearchError::State(format!(
+                    "racos state: bounds and points do not share one dimension ({n})"
+                )));
+            }
+        }
         self.rng = saved.rng.load()?;
         self.data = saved.data;
         Ok(())
