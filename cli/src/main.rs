@@ -244,7 +244,13 @@ mod tests {
     #[test]
     fn issue_10_every_train_flag_is_a_config_key_and_takes_effect() {
         let defaults = serde_json::to_value(RunConfig::default()).unwrap();
-        let keys: Vec<&String> = defaults.as_object().unwrap().keys().collect();
+        // Every key, also those config.json leaves out at their default (snapshot_every = 0).
+        let every = serde_json::to_value(RunConfig {
+            snapshot_every: 1,
+            ..RunConfig::default()
+        })
+        .unwrap();
+        let keys: Vec<&String> = every.as_object().unwrap().keys().collect();
         let cmd = Cli::command();
         let train = cmd.find_subcommand("train").expect("maple train");
         let docs =

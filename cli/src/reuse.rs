@@ -28,6 +28,11 @@ pub struct ReuseArgs {
     /// Worker threads (0 = one per core).
     #[arg(long, default_value_t = 0)]
     threads: usize,
+    /// Score the meta-policy as it stood after iteration ITER of its searches
+    /// (`snapshots/iter-ITER.json` of a run trained with --snapshot-every)
+    /// instead of the final one; results go to reuse-s<seed>-iter<ITER>.*.
+    #[arg(long, value_name = "ITER")]
+    snapshot: Option<u64>,
     /// Print mean and per-task returns as JSON.
     #[arg(long)]
     json: bool,
@@ -49,7 +54,22 @@ pub fn run(a: ReuseArgs) -> anyhow::Result<ExitCode> {
     // reuse-s<seed>.* are written into the run folder: one writer at a time.
     let _lock = crate::run_lock::RunLock::acquire(&a.run)?;
     let cfg = RunConfig::load_json(&config)?;
-    let meta = MetaPolicy::load(&a.run.join("meta_policy.json"))?;
+    let (artifact, stem) = match a.snapshot {
+        None => (a.run.join("meta_policy.json"), format!("reuse-s{}", a.seed)),
+        Some(t) => {
+            let path = crate::run_folder::snapshot_path(&a.run, t);
+            if !path.is_file() {
+                anyhow::bail!(
+                    "{} has no snapshot of iteration {t} ({} is missing): {}",
+                    a.run.display(),
+                    path.display(),
+                    snapshot_iterations(&a.run)
+                );
+            }
+            (path, format!("reuse-s{}-iter{t:04}", a.seed))
+        }
+    };
+    let meta = MetaPolicy::load(&artifact)?;
     let registry = crate::plugins::registry_for_run(&a.run, &a.plugins)?;
     let factory = cfg.factory(&registry)?;
     let tasks = meta
@@ -70,12 +90,13 @@ pub fn run(a: ReuseArgs) -> anyhow::Result<ExitCode> {
             .chain([r.group.to_string(), r.ret.to_string()]);
         csv.row(row)?;
     }
-    let csv_path = a.run.join(format!("reuse-s{}.csv", a.seed));
+    let csv_path = a.run.join(format!("{stem}.csv"));
     csv.write(&csv_path)?;
     let report = serde_json::json!({
         "method": meta.method,
         "env": meta.env_id,
         "seed": a.seed,
+        "snapshot": a.snapshot,
         "test_tasks": a.test_tasks,
         "episodes": a.episodes,
         "mean_return": mean,
@@ -85,7 +106,7 @@ pub fn run(a: ReuseArgs) -> anyhow::Result<ExitCode> {
         "csv": csv_path,
     });
     maple_core::artifact::write_atomic(
-        &a.run.join(format!("reuse-s{}.json", a.seed)),
+        &a.run.join(format!("{stem}.json")),
         serde_json::to_string_pretty(&report)?.as_bytes(),
     )?;
     if a.json {
@@ -102,4 +123,32 @@ pub fn run(a: ReuseArgs) -> anyhow::Result<ExitCode> {
         );
     }
     Ok(ExitCode::SUCCESS)
+}
+
+/// Which snapshots a run folder has, for the message of a missing one.
+fn snapshot_iterations(run: &std::path::Path) -> String {
+    let mut its: Vec<u64> = std::fs::read_dir(run.join("snapshots"))
+        .into_iter()
+        .flatten()
+        .flatten()
+        .filter_map(|e| {
+            let name = e.file_name().into_string().ok()?;
+            name.strip_prefix("iter-")?
+                .strip_suffix(".json")?
+                .parse()
+                .ok()
+        })
+        .collect();
+    its.sort_unstable();
+    if its.is_empty() {
+        "the run keeps no snapshots (train it with --snapshot-every K)".into()
+    } else {
+        format!(
+            "it has iterations {}",
+            its.iter()
+                .map(u64::to_string)
+                .collect::<Vec<_>>()
+                .join(", ")
+        )
+    }
 }

@@ -63,6 +63,11 @@ pub struct TrainArgs {
     /// Worker threads (0 = one per core). Results do not depend on it.
     #[arg(long, default_value_t = defaults().threads)]
     threads: usize,
+    /// K: also keep the meta-policy as it stood at iteration 0 and after every
+    /// K-th iteration of its searches, in snapshots/ (`maple reuse --snapshot
+    /// ITER` scores one); 0 = off.
+    #[arg(long, default_value_t = defaults().snapshot_every)]
+    snapshot_every: u64,
     /// Run folder [default: runs/<env>-<method>-<optimizer>-s<seed>].
     #[arg(long)]
     out: Option<PathBuf>,
@@ -73,7 +78,7 @@ pub struct TrainArgs {
     /// from its config.json, the plugin from its plugins.json; only --threads
     /// may be given with it, and sets this session's workers only). A
     /// finished run is reported and left as it is.
-    #[arg(long, conflicts_with_all = ["env", "method", "optimizer", "policy", "train_tasks", "depth", "iterations", "env_steps", "seed", "out", "config", "preset"])]
+    #[arg(long, conflicts_with_all = ["env", "method", "optimizer", "policy", "train_tasks", "depth", "iterations", "env_steps", "seed", "snapshot_every", "out", "config", "preset"])]
     resume: Option<PathBuf>,
     /// Print the summary as JSON.
     #[arg(long)]
@@ -121,7 +126,8 @@ impl TrainArgs {
             iterations,
             env_steps,
             seed,
-            threads
+            threads,
+            snapshot_every
         );
     }
 }

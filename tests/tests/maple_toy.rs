@@ -413,3 +413,64 @@ fn lstm_trains_with_trpo_reuses_and_an_observation_only_lstm_artifact_is_refused
     assert!(stderr.contains("earlier maple"), "{stderr}");
     assert!(!stderr.contains("panicked"), "{stderr}");
 }
+
+/// `maple train --snapshot-every K` keeps the meta-policy of iterations 0, K,
+/// 2K, …, T, and `maple reuse --snapshot ITER` scores one: the snapshot of the
+/// last iteration scores what the final meta-policy scores, the one before any
+/// update scores something else, and an iteration with no snapshot is refused
+/// naming those there are.
+#[test]
+fn train_keeps_snapshots_and_reuse_scores_a_chosen_one() {
+    let tmp = temp_dir();
+    let dir = tmp.path().join("run");
+    train_sized(
+        &dir,
+        "4",
+        "4",
+        &[
+            "--method",
+            "maple-p",
+            "--depth",
+            "1",
+            "--snapshot-every",
+            "2",
+        ],
+    );
+    let config: Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("config.json")).unwrap()).unwrap();
+    assert_eq!(config["snapshot_every"], 2);
+    for t in ["0000", "0002", "0004"] {
+        assert!(
+            dir.join(format!("snapshots/iter-{t}.json")).is_file(),
+            "iter-{t}"
+        );
+    }
+    let score = |snapshot: Option<&str>| {
+        let d = dir.to_str().unwrap();
+        let mut args = vec!["reuse", "--run", d, "--test-tasks", "5", "--json"];
+        if let Some(t) = snapshot {
+            args.extend(["--snapshot", t]);
+        }
+        let (out, stdout, stderr) = run(maple(&args));
+        assert!(out.status.success(), "reuse {snapshot:?}: {stderr}");
+        let v: Value = serde_json::from_str(&stdout).unwrap();
+        v["mean_return"].as_f64().unwrap()
+    };
+    let last = score(None);
+    assert_eq!(score(Some("4")).to_bits(), last.to_bits());
+    assert_ne!(score(Some("0")), last, "iteration 0 is the untrained start");
+    assert!(dir.join("reuse-s1-iter0000.json").is_file());
+    assert!(dir.join("reuse-s1.json").is_file());
+    let (out, _, stderr) = run(maple(&[
+        "reuse",
+        "--run",
+        dir.to_str().unwrap(),
+        "--snapshot",
+        "3",
+    ]));
+    assert_eq!(out.status.code(), Some(1), "{stderr}");
+    assert!(
+        stderr.contains("no snapshot of iteration 3") && stderr.contains("0, 2, 4"),
+        "{stderr}"
+    );
+}
