@@ -62,6 +62,29 @@ pub struct BenchLearningArgs {
     plugins: PluginArgs,
 }
 
+/// The config of one single-task run of the bench.
+fn run_config(a: &BenchLearningArgs, base: &RunConfig, opt: OptimizerName, seed: u64) -> RunConfig {
+    RunConfig {
+        env: a.env.clone(),
+        method: MethodName::Single,
+        optimizer: opt,
+        policy: if opt.uses_gradients() {
+            a.trpo_policy.clone()
+        } else {
+            a.policy.clone()
+        },
+        train_tasks: 1,
+        // The env-step budget stops each run; the iteration cap is the config's limit.
+        iterations: *crate::limits::ITERATIONS.end(),
+        env_steps: Some(a.env_steps),
+        seed,
+        threads: a.threads,
+        eval_episodes: a.eval_episodes,
+        checkpoint_secs: 1e9,
+        ..base.clone()
+    }
+}
+
 pub fn run(a: BenchLearningArgs) -> anyhow::Result<ExitCode> {
     let registry = crate::plugins::registry(&a.plugins)?;
     let base = match &a.config {
@@ -69,6 +92,22 @@ pub fn run(a: BenchLearningArgs) -> anyhow::Result<ExitCode> {
         None => RunConfig::default(),
     };
     let seeds = &a.seeds;
+    anyhow::ensure!(!seeds.is_empty(), "--seeds names no seed");
+    for (i, s) in seeds.iter().enumerate() {
+        anyhow::ensure!(!seeds[..i].contains(s), "--seeds names seed {s} twice");
+    }
+    for (i, o) in a.optimizers.iter().enumerate() {
+        anyhow::ensure!(
+            !a.optimizers[..i].contains(o),
+            "--optimizers names {o} twice"
+        );
+    }
+    // Every run's settings and env are checked before the first folder is made.
+    for &opt in &a.optimizers {
+        let cfg = run_config(&a, &base, opt, seeds[0]);
+        cfg.resolve()?;
+        cfg.factory(&registry)?;
+    }
     std::fs::create_dir_all(&a.out)
         .with_context(|| format!("cannot create {}", a.out.display()))?;
     let pool = crate::limits::thread_pool("--threads", a.threads)?;
@@ -86,24 +125,7 @@ pub fn run(a: BenchLearningArgs) -> anyhow::Result<ExitCode> {
     for &opt in &a.optimizers {
         let mut curves = Vec::new();
         for &seed in seeds {
-            let cfg = RunConfig {
-                env: a.env.clone(),
-                method: MethodName::Single,
-                optimizer: opt,
-                policy: if opt.uses_gradients() {
-                    a.trpo_policy.clone()
-                } else {
-                    a.policy.clone()
-                },
-                train_tasks: 1,
-                iterations: u64::MAX,
-                env_steps: Some(a.env_steps),
-                seed,
-                threads: a.threads,
-                eval_episodes: a.eval_episodes,
-                checkpoint_secs: 1e9,
-                ..base.clone()
-            };
+            let cfg = run_config(&a, &base, opt, seed);
             let resolved = cfg.resolve()?;
             let factory = cfg.factory(&registry)?;
             // The default task: a distribution whose box is the default point.

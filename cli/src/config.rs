@@ -383,6 +383,9 @@ impl RunConfig {
         if Method::from(self.method) != Method::Untrained {
             check_range("iterations", self.iterations, ITERATIONS)?;
         }
+        if self.env_steps == Some(0) {
+            bail!("env_steps must be at least 1 (or left out: no step limit), got 0");
+        }
         // Methods without trails ignore depth, but its upper limit holds for all.
         let trails = matches!(
             self.method,

@@ -247,3 +247,88 @@ fn issue_13_the_paper_preset_trains_for_a_few_iterations() {
     let returns = std::fs::read_to_string(out.join("returns.csv")).expect("returns.csv");
     assert!(returns.starts_with("iteration,env_steps,current_return,optimizer_return\n"));
 }
+
+/// `maple bench learning` (no other test ran it, and a size check had made
+/// it refuse every run): each optimizer and seed trains to its env-step
+/// budget, the combined files are written, the numbers do not depend on the
+/// thread count, and bad settings are refused before any folder is made.
+#[test]
+fn bench_learning_runs_every_optimizer_to_its_budget_and_refuses_bad_settings() {
+    let tmp = temp_dir();
+    let bench = |out: &Path, threads: &str| {
+        let (o, stdout, stderr) = run(maple(&[
+            "bench",
+            "learning",
+            "--env",
+            "PointGoal-v0",
+            "--optimizers",
+            "cmaes,racos,trpo",
+            "--seeds",
+            "1,2",
+            "--env-steps",
+            "3000",
+            "--trpo-policy",
+            "mlp:8",
+            "--eval-episodes",
+            "2",
+            "--threads",
+            threads,
+            "--json",
+            "--out",
+            out.to_str().unwrap(),
+        ]));
+        assert!(o.status.success(), "{stderr}");
+        serde_json::from_str::<Value>(&stdout).expect("--json prints JSON")
+    };
+    let one = bench(&tmp.path().join("t1"), "1");
+    let runs = one["runs"].as_array().unwrap();
+    assert_eq!(runs.len(), 6, "3 optimizers × 2 seeds");
+    for r in runs {
+        let steps = r["env_steps"].as_u64().unwrap();
+        assert!((3000..6000).contains(&steps), "stops at its budget: {r}");
+        assert!(r["final_return"].as_f64().unwrap().is_finite());
+    }
+    for f in [
+        "learning.csv",
+        "learning.json",
+        "learning_episodes.svg",
+        "learning_episodes.png",
+    ] {
+        assert!(tmp.path().join("t1").join(f).is_file(), "{f}");
+    }
+    let two = bench(&tmp.path().join("t2"), "2");
+    let numbers = |v: &Value| -> Vec<Value> {
+        v["runs"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .cloned()
+            .map(without_wall_times)
+            .collect()
+    };
+    assert_eq!(
+        numbers(&one),
+        numbers(&two),
+        "same numbers at 1 and 2 threads"
+    );
+    for (flag, value, says) in [
+        ("--env-steps", "0", "env_steps must be at least 1"),
+        ("--seeds", "4,4", "seed 4 twice"),
+        ("--eval-episodes", "0", "eval_episodes"),
+    ] {
+        let out = tmp.path().join("refused");
+        let (o, _, stderr) = run(maple(&[
+            "bench",
+            "learning",
+            "--env",
+            "PointGoal-v0",
+            flag,
+            value,
+            "--out",
+            out.to_str().unwrap(),
+        ]));
+        assert_eq!(o.status.code(), Some(1), "{flag} {value}: {stderr}");
+        assert!(stderr.contains(says), "{stderr}");
+        assert!(!out.exists(), "{flag} {value} left a folder");
+    }
+}

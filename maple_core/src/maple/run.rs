@@ -419,7 +419,7 @@ impl<'a> Run<'a> {
         // checkpoint) is checked here, before it is stored as a policy.
         spec.policy
             .check_params(&result.best_params)
-            .map_err(|e| ckpt_err(format!("the optimizer's solution: {e}")))?;
+            .map_err(|e| ckpt_err(format!("its solution does not fit the network ({e})")))?;
         let completed = CompletedSearch {
             policy: TrainedPolicy {
                 policy: spec.policy,
