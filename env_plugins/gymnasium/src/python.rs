@@ -1,0 +1,125 @@
+//! Starting the embedded interpreter inside `maple` and finding the venv's packages.
+//!
+//! `maple` is a process with no Python: the interpreter this plugin links is started here, once,
+//! and it sees its own standard library but not the packages of a venv. So the venv is named
+//! (`MAPLE_GYM_VENV`, else `VIRTUAL_ENV`, else the venv the plugin was built against) and its
+//! `site-packages` is put at the front of `sys.path` (with `site.addsitedir`, so `.pth` files of
+//! editable installs work). When the plugin is loaded into a running Python (maple's own
+//! package, `maple.make(..., plugin=...)`), that process's `sys.path` is used as it is.
+
+use pyo3::prelude::*;
+use pyo3::types::{PyList, PyModule};
+use std::ffi::CString;
+use std::path::{Path, PathBuf};
+
+/// The env variable naming the venv whose packages the plugin imports.
+pub const VENV_VAR: &str = "MAPLE_GYM_VENV";
+
+/// The venv of the interpreter the plugin was built against (build.rs), if any.
+const BUILD_VENV: Option<&str> = option_env!("MAPLE_GYM_BUILD_VENV");
+
+/// The Python side (src/adapter.py), compiled once.
+const ADAPTER: &str = include_str!("adapter.py");
+
+/// Which venv to use and who named it.
+fn chosen_venv() -> Option<(PathBuf, String)> {
+    for var in [VENV_VAR, "VIRTUAL_ENV"] {
+        if let Some(v) = std::env::var_os(var).filter(|v| !v.is_empty()) {
+            let shown = format!("{var}={}", v.to_string_lossy());
+            return Some((PathBuf::from(v), shown));
+        }
+    }
+    BUILD_VENV
+        .map(PathBuf::from)
+        .filter(|p| p.is_dir())
+        .map(|p| {
+            let shown = format!("the venv this plugin was built against ({})", p.display());
+            (p, shown)
+        })
+}
+
+/// The text of a Python exception, with where it was raised.
+pub fn describe(py: Python<'_>, module: &Bound<'_, PyModule>, err: &PyErr) -> String {
+    module
+        .call_method1("describe_error", (err.value(py),))
+        .and_then(|s| s.extract::<String>())
+        .unwrap_or_else(|_| err.to_string())
+}
+
+/// Adds `venv`'s site-packages to the front of `sys.path`.
+fn add_venv(py: Python<'_>, venv: &Path, shown: &str) -> Result<(), String> {
+    let fail = |e: PyErr| format!("adding the packages of {shown}: {e}");
+    let sys = py.import("sys").map_err(fail)?;
+    let (major, minor): (u32, u32) = {
+        let v = sys.getattr("version_info").map_err(fail)?;
+        (
+            v.getattr("major").and_then(|x| x.extract()).map_err(fail)?,
+            v.getattr("minor").and_then(|x| x.extract()).map_err(fail)?,
+        )
+    };
+    let base: String = sys
+        .getattr("base_prefix")
+        .and_then(|x| x.extract())
+        .map_err(fail)?;
+    let version = format!("python{major}.{minor}");
+    let candidates = ["lib", "lib64"].map(|lib| venv.join(lib).join(&version).join("site-packages"));
+    let Some(site_packages) = candidates.iter().find(|p| p.is_dir()) else {
+        return Err(format!(
+            "{shown} has no {} : it is not a venv of Python {major}.{minor}, the Python this plugin \
+             embeds (from {base}). Set {VENV_VAR} to a venv made with that Python \
+             (scripts/setup_python.sh makes .venv-python/), or rebuild the plugin with \
+             PYO3_PYTHON naming your venv's python",
+            candidates[0].display()
+        ));
+    };
+    let path: Bound<'_, PyList> = sys
+        .getattr("path")
+        .and_then(|p| p.cast_into::<PyList>().map_err(PyErr::from))
+        .map_err(fail)?;
+    let before: Vec<String> = path.extract().map_err(fail)?;
+    py.import("site")
+        .and_then(|site| site.call_method1("addsitedir", (site_packages.to_string_lossy().as_ref(),)))
+        .map_err(fail)?;
+    // addsitedir appends; the venv's packages must win over the base interpreter's.
+    let after: Vec<String> = path.extract().map_err(fail)?;
+    let added: Vec<&String> = after.iter().filter(|p| !before.contains(p)).collect();
+    let reordered: Vec<&String> = added.iter().copied().chain(before.iter()).collect();
+    sys.setattr("path", PyList::new(py, reordered).map_err(fail)?)
+        .map_err(fail)?;
+    Ok(())
+}
+
+/// Starts Python (or joins the running one), makes gymnasium importable and compiles the
+/// adapter. Every failure is a sentence saying what to set.
+pub fn start() -> Result<Py<PyModule>, String> {
+    // SAFETY: a plain query of the interpreter's state, allowed before initialisation.
+    let guest = unsafe { pyo3::ffi::Py_IsInitialized() } != 0;
+    if !guest {
+        Python::initialize();
+    }
+    Python::attach(|py| {
+        let venv = if guest { None } else { chosen_venv() };
+        if let Some((dir, shown)) = &venv {
+            add_venv(py, dir, shown)?;
+        }
+        if let Err(e) = py.import("gymnasium") {
+            let searched = py
+                .import("sys")
+                .and_then(|s| s.getattr("path"))
+                .map(|p| p.to_string())
+                .unwrap_or_default();
+            let hint = match (&venv, guest) {
+                (_, true) => "install gymnasium into the Python that loads the plugin".to_string(),
+                (Some((_, shown)), _) => format!("{shown} has no gymnasium: pip install gymnasium there, or set {VENV_VAR} to a venv that has it"),
+                (None, _) => format!("set {VENV_VAR} (or activate a venv: VIRTUAL_ENV) to a venv with gymnasium installed; scripts/setup_python.sh makes .venv-python/"),
+            };
+            return Err(format!(
+                "cannot import gymnasium ({e}); searched sys.path = {searched}. Fix: {hint}"
+            ));
+        }
+        let code = CString::new(ADAPTER).map_err(|e| format!("adapter.py: {e}"))?;
+        let module = PyModule::from_code(py, &code, c"maple_env_gymnasium/adapter.py", c"maple_env_gymnasium_adapter")
+            .map_err(|e| format!("loading the plugin's adapter.py: {e}"))?;
+        Ok(module.unbind())
+    })
+}

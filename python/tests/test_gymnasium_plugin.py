@@ -1,0 +1,231 @@
+"""maple-env-gymnasium: installed Gymnasium envs as maple envs (`gym:<id>`), through the
+`maple` binary (a process with no Python) and through maple's own package."""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import gymnasium
+import numpy as np
+import pytest
+
+ROOT = Path(__file__).resolve().parents[2]
+FIXTURES = Path(__file__).resolve().parent
+
+
+@pytest.fixture(scope="session")
+def gym_plugin() -> Path:
+    """$MAPLE_GYM_PLUGIN, else the plugin scripts/setup_python.sh built against this venv."""
+    if "MAPLE_GYM_PLUGIN" in os.environ:
+        path = Path(os.environ["MAPLE_GYM_PLUGIN"])
+    else:
+        record = Path(sys.prefix) / "maple-gym-plugin"
+        if not record.is_file():
+            pytest.fail(f"{record} is missing: run scripts/setup_python.sh, then this venv's python")
+        path = Path(record.read_text().strip())
+    if not path.is_file():
+        pytest.fail(f"{path} is missing: run scripts/setup_python.sh first")
+    return path
+
+
+def run(maple_bin, plugin, *args, envs_file=None, extra_env=None, check=False):
+    """`maple ARGS --plugin PLUGIN` with the envs file (default: the compiled-in one)."""
+    env = dict(os.environ)
+    env.pop("MAPLE_GYM_ENVS", None)
+    if envs_file is not None:
+        env["MAPLE_GYM_ENVS"] = str(envs_file)
+    # The fixture envs are imported from here (Gymnasium's `module:Id`).
+    env["PYTHONPATH"] = str(FIXTURES)
+    env.update(extra_env or {})
+    r = subprocess.run(
+        [str(maple_bin), *args, "--plugin", str(plugin)],
+        capture_output=True, text=True, env=env, timeout=600,
+    )
+    if check and r.returncode != 0:
+        pytest.fail(f"maple {' '.join(args)} failed ({r.returncode}):\n{r.stdout}\n{r.stderr}")
+    return r
+
+
+def test_the_default_envs_are_listed_with_their_task_parameters(maple_bin, gym_plugin):
+    r = run(maple_bin, gym_plugin, "envs", "list", "--json", check=True)
+    envs = {e["id"]: e for e in json.loads(r.stdout) if e["id"].startswith("gym:")}
+    assert sorted(envs) == ["gym:Acrobot-v1", "gym:CartPole-v1", "gym:Pendulum-v1"]
+    cp = envs["gym:CartPole-v1"]
+    text = json.dumps(cp)
+    for fact in ['"length"', '"masspole"', '"kg"', "500"]:
+        assert fact in text, f"{fact} missing from {text}"
+
+
+@pytest.mark.parametrize("env_id", ["gym:CartPole-v1", "gym:Pendulum-v1", "gym:Acrobot-v1"])
+def test_envs_check_passes(maple_bin, gym_plugin, env_id):
+    r = run(maple_bin, gym_plugin, "envs", "check", env_id, "--json")
+    assert r.returncode == 0, r.stdout + r.stderr
+    checks = {c["name"]: c for c in json.loads(r.stdout)["checks"]}
+    assert not [c for c in checks.values() if c["status"] == "fail"]
+    for name in ["same_seed_same_trajectory", "other_seed_differs", "bad_task_params_refused",
+                 "action_bounds_clipped", "nan_action_refused", "create_low", "create_high"]:
+        assert checks[name]["status"] == "pass", checks[name]
+    if env_id == "gym:Pendulum-v1":
+        # Never terminates: the host's truncation and Gymnasium's TimeLimit agree on step 200.
+        assert checks["truncation_at_limit"]["status"] == "pass", checks["truncation_at_limit"]
+
+
+def test_maple_trains_on_cartpole(maple_bin, gym_plugin, tmp_path):
+    out = tmp_path / "run"
+    run(maple_bin, gym_plugin, "train", "--env", "gym:CartPole-v1", "--method", "maple-p",
+        "--optimizer", "cmaes", "--train-tasks", "3", "--depth", "1", "--iterations", "2",
+        "--seed", "4", "--out", str(out), check=True)
+    for f in ["config.json", "meta_policy.json", "returns.csv", "train_tasks.csv", "summary.json"]:
+        assert (out / f).is_file(), f"{f} missing from the run folder"
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["env"] == "gym:CartPole-v1"
+    tasks = (out / "train_tasks.csv").read_text().splitlines()
+    assert "length" in tasks[0] and "masspole" in tasks[0], tasks[0]
+    assert len(tasks) == 1 + 3
+
+
+def cartpole_reference(length, masspole, seed, actions):
+    """The same episode in Gymnasium itself, the task set as the default envs file says."""
+    env = gymnasium.make("CartPole-v1")
+    u = env.unwrapped
+    u.length, u.masspole = length, masspole
+    u.polemass_length, u.total_mass = masspole * length, masspole + u.masscart
+    obs, _ = env.reset(seed=seed)
+    trace = [np.asarray(obs, dtype=np.float64)]
+    for a in actions:
+        obs, r, term, trunc, _ = env.step(a)
+        trace.append(np.asarray(obs, dtype=np.float64))
+        if term or trunc:
+            break
+    return np.array(trace)
+
+
+def maple_trace(plugin, task, seed, scores):
+    import maple
+
+    env = maple.make("gym:CartPole-v1", task=task, plugin=plugin)
+    obs, _ = env.reset(seed=seed)
+    trace = [obs]
+    for s in scores:
+        obs, r, term, trunc, _ = env.step(np.array(s, dtype=np.float64))
+        trace.append(obs)
+        if term or trunc:
+            break
+    env.close()
+    return np.array(trace)
+
+
+def test_the_task_reaches_the_env_and_the_seed_fixes_the_episode(gym_plugin):
+    rng = np.random.default_rng(7)
+    scores = rng.uniform(-1.0, 1.0, size=(40, 2))
+    # Discrete(2): the action is the argmax of the two scores.
+    actions = [int(np.argmax(s)) for s in scores]
+    short = maple_trace(gym_plugin, {"length": 0.25, "masspole": 0.1}, 11, scores)
+    long = maple_trace(gym_plugin, {"length": 1.0, "masspole": 0.1}, 11, scores)
+    assert np.array_equal(short[0], long[0]), "the seed alone fixes the first observation"
+    assert not np.array_equal(short[1:5], long[1:5]), "another pole length, another trajectory"
+    assert np.array_equal(short, maple_trace(gym_plugin, {"length": 0.25, "masspole": 0.1}, 11, scores))
+    # Bit for bit what Gymnasium gives with the attributes set by hand.
+    for task, trace in [((0.25, 0.1), short), ((1.0, 0.1), long)]:
+        ref = cartpole_reference(*task, 11, actions)
+        assert trace.shape == ref.shape and np.array_equal(trace, ref), task
+    heavy = maple_trace(gym_plugin, {"length": 0.5, "masspole": 0.5}, 11, scores)
+    assert np.array_equal(heavy, cartpole_reference(0.5, 0.5, 11, actions))
+
+
+def test_pendulum_gravity_is_a_constructor_argument(gym_plugin):
+    import maple
+
+    def trace(task):
+        env = maple.make("gym:Pendulum-v1", task=task, plugin=gym_plugin)
+        obs, _ = env.reset(seed=5)
+        out = [obs]
+        for _ in range(10):
+            obs, *_ = env.step(np.array([0.5]))
+            out.append(obs)
+        return np.array(out)
+
+    ref_env = gymnasium.make("Pendulum-v1", g=12.0)
+    obs, _ = ref_env.reset(seed=5)
+    ref = [np.asarray(obs, dtype=np.float64)]
+    for _ in range(10):
+        obs, *_ = ref_env.step(np.array([0.5], dtype=np.float32))
+        ref.append(np.asarray(obs, dtype=np.float64))
+    assert np.array_equal(trace({"g": 12.0}), np.array(ref))
+    assert not np.array_equal(trace({"g": 8.0}), np.array(ref))
+
+
+def write(tmp_path, text):
+    p = tmp_path / "envs.toml"
+    p.write_text(text)
+    return p
+
+
+CARTPOLE_PARAM = """
+[[env.param]]
+name = "length"
+low = 0.25
+high = 1.0
+default = 0.5
+attribute = "length"
+"""
+
+
+@pytest.mark.parametrize(
+    "body, needles",
+    [
+        ("[[env]\nid = 1", ["MAPLE_GYM_ENVS=", "not a valid envs file", "line 1"]),
+        ('[[env]]\nid = "CartPole-v1"\n' + CARTPOLE_PARAM.replace("low = 0.25", "low = 2.0"),
+         ["`length`", "low <= default <= high"]),
+        ('[[env]]\nid = "NoSuchEnv-v0"\n', ["NoSuchEnv-v0", "not found"]),
+        ('[[env]]\nid = "CartPole-v1"\n' + CARTPOLE_PARAM.replace('attribute = "length"', 'attribute = "lenght"'),
+         ["`length`", "no attribute `lenght`"]),
+        ('[[env]]\nid = "gym_fixture:TupleObs-v0"\n', ["observation space Tuple", "not supported"]),
+        ('[[env]]\nid = "Pendulum-v1"\n[[env.param]]\nname = "g"\nlow = 8.0\nhigh = 12.0\n'
+         'default = 10.0\nkwarg = "gravity"\n', ["Pendulum-v1", "gravity"]),
+    ],
+    ids=["toml-syntax", "low-above-default", "unknown-gymnasium-id", "misspelled-attribute",
+         "unsupported-space", "unknown-kwarg"],
+)
+def test_a_bad_envs_file_refuses_the_plugin_naming_the_problem(maple_bin, gym_plugin, tmp_path, body, needles):
+    r = run(maple_bin, gym_plugin, "envs", "list", envs_file=write(tmp_path, body))
+    assert r.returncode not in (0, -6), r  # an error exit, never an abort
+    assert r.returncode > 0
+    for needle in needles:
+        assert needle in r.stderr, f"{needle!r} not in:\n{r.stderr}"
+    assert "returned NULL" in r.stderr
+
+
+def test_an_unknown_gym_id_is_refused(maple_bin, gym_plugin, tmp_path):
+    r = run(maple_bin, gym_plugin, "train", "--env", "gym:CartPole-v9", "--train-tasks", "2",
+            "--out", str(tmp_path / "run"))
+    assert r.returncode > 0
+    assert "gym:CartPole-v9" in r.stderr
+    assert not (tmp_path / "run").exists()
+
+
+def test_an_exception_in_step_is_an_error_with_the_python_message(maple_bin, gym_plugin, tmp_path):
+    envs = write(tmp_path, '[[env]]\nid = "gym_fixture:Raising-v0"\n')
+    r = run(maple_bin, gym_plugin, "envs", "check", "gym:gym_fixture:Raising-v0", envs_file=envs)
+    assert r.returncode > 0, r.stdout
+    out = r.stdout + r.stderr
+    assert "Python raised in step: RuntimeError: the fixture env fails at step 3" in out, out
+    assert "gym_fixture" in out  # where it was raised
+
+
+def test_a_venv_of_another_kind_is_refused_naming_what_to_set(maple_bin, gym_plugin, tmp_path):
+    r = run(maple_bin, gym_plugin, "envs", "list", extra_env={"MAPLE_GYM_VENV": str(tmp_path)})
+    assert r.returncode > 0
+    assert f"MAPLE_GYM_VENV={tmp_path}" in r.stderr and "is not a venv of Python" in r.stderr, r.stderr
+
+
+def test_a_venv_without_gymnasium_is_refused_naming_what_to_set(maple_bin, gym_plugin, tmp_path):
+    version = f"python{sys.version_info.major}.{sys.version_info.minor}"
+    (tmp_path / "lib" / version / "site-packages").mkdir(parents=True)
+    r = run(maple_bin, gym_plugin, "envs", "list", extra_env={"MAPLE_GYM_VENV": str(tmp_path)})
+    assert r.returncode > 0
+    assert "cannot import gymnasium" in r.stderr and f"MAPLE_GYM_VENV={tmp_path} has no gymnasium" in r.stderr, r.stderr
