@@ -52,12 +52,17 @@ def run(maple_bin, plugin, *args, envs_file=None, extra_env=None, check=False):
 
 def test_the_default_envs_are_listed_with_their_task_parameters(maple_bin, gym_plugin):
     r = run(maple_bin, gym_plugin, "envs", "list", "--json", check=True)
-    envs = {e["id"]: e for e in json.loads(r.stdout) if e["id"].startswith("gym:")}
+    envs = {e["spec"]["id"]: e for e in json.loads(r.stdout) if e["spec"]["id"].startswith("gym:")}
     assert sorted(envs) == ["gym:Acrobot-v1", "gym:CartPole-v1", "gym:Pendulum-v1"]
     cp = envs["gym:CartPole-v1"]
-    text = json.dumps(cp)
-    for fact in ['"length"', '"masspole"', '"kg"', "500"]:
-        assert fact in text, f"{fact} missing from {text}"
+    assert [(p["name"], p["low"], p["high"], p["default_value"]) for p in cp["spec"]["task_params"]] == [
+        ("length", 0.25, 1.0, 0.5), ("masspole", 0.05, 0.5, 0.1)]
+    assert cp["info"]["task_param_units"] == ["m", "kg"]
+    # Discrete(2): two scores in [-1, 1]; the spec's step limit.
+    assert (cp["spec"]["act_low"], cp["spec"]["act_high"]) == ([-1.0, -1.0], [1.0, 1.0])
+    assert cp["spec"]["max_episode_steps"] == 500
+    pendulum = envs["gym:Pendulum-v1"]["spec"]
+    assert (pendulum["act_low"], pendulum["act_high"], pendulum["max_episode_steps"]) == ([-2.0], [2.0], 200)
 
 
 @pytest.mark.parametrize("env_id", ["gym:CartPole-v1", "gym:Pendulum-v1", "gym:Acrobot-v1"])
@@ -74,18 +79,31 @@ def test_envs_check_passes(maple_bin, gym_plugin, env_id):
         assert checks["truncation_at_limit"]["status"] == "pass", checks["truncation_at_limit"]
 
 
-def test_maple_trains_on_cartpole(maple_bin, gym_plugin, tmp_path):
-    out = tmp_path / "run"
-    run(maple_bin, gym_plugin, "train", "--env", "gym:CartPole-v1", "--method", "maple-p",
-        "--optimizer", "cmaes", "--train-tasks", "3", "--depth", "1", "--iterations", "2",
-        "--seed", "4", "--out", str(out), check=True)
+def test_maple_trains_on_cartpole_the_same_at_one_and_two_threads(maple_bin, gym_plugin, tmp_path):
+    runs = {}
+    for threads in ["1", "2"]:
+        out = tmp_path / f"run-t{threads}"
+        run(maple_bin, gym_plugin, "train", "--env", "gym:CartPole-v1", "--method", "maple-p",
+            "--optimizer", "cmaes", "--train-tasks", "3", "--depth", "1", "--iterations", "2",
+            "--seed", "4", "--threads", threads, "--out", str(out), check=True)
+        runs[threads] = out
+    out = runs["1"]
     for f in ["config.json", "meta_policy.json", "returns.csv", "train_tasks.csv", "summary.json"]:
         assert (out / f).is_file(), f"{f} missing from the run folder"
     summary = json.loads((out / "summary.json").read_text())
     assert summary["env"] == "gym:CartPole-v1"
     tasks = (out / "train_tasks.csv").read_text().splitlines()
-    assert "length" in tasks[0] and "masspole" in tasks[0], tasks[0]
+    assert tasks[0].startswith("task,length,masspole,"), tasks[0]
     assert len(tasks) == 1 + 3
+    # Episodes are fixed by their seeds, whichever thread runs them.
+    for f in ["returns.csv", "train_tasks.csv", "reward_matrix.csv"]:
+        assert (runs["1"] / f).read_bytes() == (runs["2"] / f).read_bytes(), f
+    reuse = [
+        json.loads(run(maple_bin, gym_plugin, "reuse", "--run", str(d), "--test-tasks", "2",
+                       "--seed", "9", "--json", check=True).stdout)["returns"]
+        for d in runs.values()
+    ]
+    assert reuse[0] == reuse[1]
 
 
 def cartpole_reference(length, masspole, seed, actions):
@@ -181,7 +199,7 @@ attribute = "length"
         ("[[env]\nid = 1", ["MAPLE_GYM_ENVS=", "not a valid envs file", "line 1"]),
         ('[[env]]\nid = "CartPole-v1"\n' + CARTPOLE_PARAM.replace("low = 0.25", "low = 2.0"),
          ["`length`", "low <= default <= high"]),
-        ('[[env]]\nid = "NoSuchEnv-v0"\n', ["NoSuchEnv-v0", "not found"]),
+        ('[[env]]\nid = "NoSuchEnv-v0"\n', ["env `NoSuchEnv-v0`", "NameNotFound", "doesn't exist", "(at "]),
         ('[[env]]\nid = "CartPole-v1"\n' + CARTPOLE_PARAM.replace('attribute = "length"', 'attribute = "lenght"'),
          ["`length`", "no attribute `lenght`"]),
         ('[[env]]\nid = "gym_fixture:TupleObs-v0"\n', ["observation space Tuple", "not supported"]),
@@ -214,7 +232,7 @@ def test_an_exception_in_step_is_an_error_with_the_python_message(maple_bin, gym
     assert r.returncode > 0, r.stdout
     out = r.stdout + r.stderr
     assert "Python raised in step: RuntimeError: the fixture env fails at step 3" in out, out
-    assert "gym_fixture" in out  # where it was raised
+    assert "gym_fixture/__init__.py" in out and "in step)" in out, out  # where it was raised
 
 
 def test_a_venv_of_another_kind_is_refused_naming_what_to_set(maple_bin, gym_plugin, tmp_path):

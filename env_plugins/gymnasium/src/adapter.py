@@ -146,10 +146,11 @@ class Adapter:
         self.env.close()
 
 
-def describe_error(exc):
-    """`Type: message (at file:line in function)`: what maple prints of a Python exception."""
+def describe_error(exc, tb=None):
+    """`Type: message (at file:line in function)`: what maple prints of a Python exception
+    (`tb`: its traceback, which Python 3.11 hands over apart from the exception)."""
     text = f"{type(exc).__name__}: {exc}"
-    tb = exc.__traceback__
+    tb = tb if tb is not None else exc.__traceback__
     if tb is not None:
         import traceback
 

@@ -41,7 +41,7 @@ fn chosen_venv() -> Option<(PathBuf, String)> {
 /// The text of a Python exception, with where it was raised.
 pub fn describe(py: Python<'_>, module: &Bound<'_, PyModule>, err: &PyErr) -> String {
     module
-        .call_method1("describe_error", (err.value(py),))
+        .call_method1("describe_error", (err.value(py), err.traceback(py)))
         .and_then(|s| s.extract::<String>())
         .unwrap_or_else(|_| err.to_string())
 }
@@ -89,12 +89,43 @@ fn add_venv(py: Python<'_>, venv: &Path, shown: &str) -> Result<(), String> {
     Ok(())
 }
 
+/// Makes libpython's symbols global. `maple` loads this plugin with `RTLD_LOCAL`, so libpython,
+/// loaded as its dependency, is local too; but Python's extension modules (numpy's, ...) do not
+/// link libpython and expect its symbols to be global, as they are in a `python` process
+/// (without this: `undefined symbol: PyObject_SelfIter` when numpy is imported). Reopening the
+/// already loaded library with `RTLD_GLOBAL | RTLD_NOLOAD` promotes it without loading anything.
+fn promote_libpython() -> Result<(), String> {
+    // SAFETY: Dl_info is plain data (pointers and integers); all-zero is a valid value.
+    let mut info: libc::Dl_info = unsafe { std::mem::zeroed() };
+    let probe = pyo3::ffi::Py_IsInitialized as *const libc::c_void;
+    // SAFETY: dladdr only reads the loader's tables; `info` is a valid out pointer.
+    if unsafe { libc::dladdr(probe, &mut info) } == 0 || info.dli_fname.is_null() {
+        return Err("cannot locate the loaded libpython (dladdr failed)".into());
+    }
+    // SAFETY: dli_fname is a NUL-terminated path owned by the loader; RTLD_NOLOAD loads nothing
+    // new, it only changes the flags of the library already mapped.
+    let handle = unsafe {
+        libc::dlopen(info.dli_fname, libc::RTLD_NOW | libc::RTLD_GLOBAL | libc::RTLD_NOLOAD)
+    };
+    if handle.is_null() {
+        // SAFETY: as above, a NUL-terminated string.
+        let path = unsafe { std::ffi::CStr::from_ptr(info.dli_fname) };
+        return Err(format!(
+            "cannot make {} global (dlopen RTLD_NOLOAD failed)",
+            path.to_string_lossy()
+        ));
+    }
+    // The handle is kept: the library stays loaded for the life of the process anyway.
+    Ok(())
+}
+
 /// Starts Python (or joins the running one), makes gymnasium importable and compiles the
 /// adapter. Every failure is a sentence saying what to set.
 pub fn start() -> Result<Py<PyModule>, String> {
     // SAFETY: a plain query of the interpreter's state, allowed before initialisation.
     let guest = unsafe { pyo3::ffi::Py_IsInitialized() } != 0;
     if !guest {
+        promote_libpython()?;
         Python::initialize();
     }
     Python::attach(|py| {
