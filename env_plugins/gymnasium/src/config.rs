@@ -159,7 +159,9 @@ pub fn check(envs: &[EnvEntry]) -> Result<(), String> {
         }
         for (k, v) in &e.make_kwargs {
             if !is_identifier(k) {
-                return Err(ctx(format!("make_kwargs key `{k}` is not a Python identifier")));
+                return Err(ctx(format!(
+                    "make_kwargs key `{k}` is not a Python identifier"
+                )));
             }
             if !matches!(
                 v,
@@ -260,16 +262,21 @@ mod tests {
             assert!(e.contains(needle), "{e:?} should name {needle:?}");
         };
         bad("", "declares no env");
-        bad("[[env]]\nid = \"A-v0\"\n[[env]]\nid = \"A-v0\"", "declared twice");
+        bad(
+            "[[env]]\nid = \"A-v0\"\n[[env]]\nid = \"A-v0\"",
+            "declared twice",
+        );
         bad("[[env]]\nid = \"A-v0\"\nlow = 1", "unknown field `low`");
-        let param = |rest: &str| {
-            format!("[[env]]\nid = \"A-v0\"\n[[env.param]]\nname = \"x\"\n{rest}")
-        };
+        let param =
+            |rest: &str| format!("[[env]]\nid = \"A-v0\"\n[[env.param]]\nname = \"x\"\n{rest}");
         bad(
             &param("low = 2.0\nhigh = 1.0\ndefault = 1.5\nattribute = \"x\""),
             "low <= default <= high",
         );
-        bad(&param("low = 0.0\nhigh = 1.0\ndefault = 0.5"), "exactly one of");
+        bad(
+            &param("low = 0.0\nhigh = 1.0\ndefault = 0.5"),
+            "exactly one of",
+        );
         bad(
             &param("low = 0.0\nhigh = 1.0\ndefault = 0.5\nkwarg = \"a\"\nattribute = \"b\""),
             "exactly one of",

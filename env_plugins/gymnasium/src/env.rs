@@ -101,8 +101,9 @@ impl GymEnv {
         }
         Python::attach(|py| {
             let m = module.bind(py);
-            let adapter = make_adapter(py, m, &offered.entry, task, Some(offered.max_episode_steps))
-                .map_err(|e| PluginError::invalid(format!("{id}: creating the env: {e}")))?;
+            let adapter =
+                make_adapter(py, m, &offered.entry, task, Some(offered.max_episode_steps))
+                    .map_err(|e| PluginError::invalid(format!("{id}: creating the env: {e}")))?;
             Ok(Self {
                 id,
                 module: module.clone_ref(py),
@@ -118,9 +119,10 @@ impl GymEnv {
         args: impl for<'py> FnOnce(Python<'py>) -> PyResult<Bound<'py, pyo3::types::PyTuple>>,
         read: impl for<'py> FnOnce(&Bound<'py, PyAny>) -> PyResult<T>,
     ) -> Result<T, PluginError> {
-        let adapter = self.adapter.as_ref().ok_or_else(|| {
-            PluginError::invalid(format!("{}: the instance was closed", self.id))
-        })?;
+        let adapter = self
+            .adapter
+            .as_ref()
+            .ok_or_else(|| PluginError::invalid(format!("{}: the instance was closed", self.id)))?;
         Python::attach(|py| {
             let out = args(py).and_then(|a| adapter.bind(py).call_method1(method, a));
             out.and_then(|o| read(&o)).map_err(|e| PluginError {

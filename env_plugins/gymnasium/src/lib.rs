@@ -70,9 +70,18 @@ fn probe(py: Python<'_>, module: &Bound<'_, PyModule>, entry: EnvEntry) -> Resul
     let adapter =
         make_adapter(py, module, &entry, &defaults, entry.max_episode_steps).map_err(ctx)?;
     let read = |e: PyErr| ctx(python::describe(py, module, &e));
-    let obs_dim: usize = adapter.getattr("obs_dim").and_then(|v| v.extract()).map_err(read)?;
-    let act_low: Vec<f64> = adapter.getattr("act_low").and_then(|v| v.extract()).map_err(read)?;
-    let act_high: Vec<f64> = adapter.getattr("act_high").and_then(|v| v.extract()).map_err(read)?;
+    let obs_dim: usize = adapter
+        .getattr("obs_dim")
+        .and_then(|v| v.extract())
+        .map_err(read)?;
+    let act_low: Vec<f64> = adapter
+        .getattr("act_low")
+        .and_then(|v| v.extract())
+        .map_err(read)?;
+    let act_high: Vec<f64> = adapter
+        .getattr("act_high")
+        .and_then(|v| v.extract())
+        .map_err(read)?;
     let spec_limit: Option<u64> = adapter
         .call_method0("max_episode_steps")
         .and_then(|v| v.extract())
@@ -107,9 +116,10 @@ fn def(o: &Offered) -> EnvDef {
     let e = &o.entry;
     EnvDef {
         id: format!("gym:{}", e.id),
-        description: e.description.clone().unwrap_or_else(|| {
-            format!("Gymnasium's {} through the embedded Python", e.id)
-        }),
+        description: e
+            .description
+            .clone()
+            .unwrap_or_else(|| format!("Gymnasium's {} through the embedded Python", e.id)),
         obs_dim: o.obs_dim,
         act_low: o.act_low.clone(),
         act_high: o.act_high.clone(),
@@ -140,7 +150,10 @@ impl Plugin for GymPlugin {
 
     fn envs() -> Vec<EnvDef> {
         // The entry builds the table only after loading succeeded.
-        loaded().as_ref().map(|l| l.defs.clone()).unwrap_or_default()
+        loaded()
+            .as_ref()
+            .map(|l| l.defs.clone())
+            .unwrap_or_default()
     }
 
     fn create(
@@ -148,7 +161,9 @@ impl Plugin for GymPlugin {
         task_params: &[f64],
         _options: Option<&str>,
     ) -> Result<Box<dyn PluginEnv>, PluginError> {
-        let l = loaded().as_ref().map_err(|e| PluginError::invalid(e.clone()))?;
+        let l = loaded()
+            .as_ref()
+            .map_err(|e| PluginError::invalid(e.clone()))?;
         let offered = l
             .envs
             .get(index)

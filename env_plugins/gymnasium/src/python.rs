@@ -62,7 +62,8 @@ fn add_venv(py: Python<'_>, venv: &Path, shown: &str) -> Result<(), String> {
         .and_then(|x| x.extract())
         .map_err(fail)?;
     let version = format!("python{major}.{minor}");
-    let candidates = ["lib", "lib64"].map(|lib| venv.join(lib).join(&version).join("site-packages"));
+    let candidates =
+        ["lib", "lib64"].map(|lib| venv.join(lib).join(&version).join("site-packages"));
     let Some(site_packages) = candidates.iter().find(|p| p.is_dir()) else {
         return Err(format!(
             "{shown} has no {} : it is not a venv of Python {major}.{minor}, the Python this plugin \
@@ -78,7 +79,9 @@ fn add_venv(py: Python<'_>, venv: &Path, shown: &str) -> Result<(), String> {
         .map_err(fail)?;
     let before: Vec<String> = path.extract().map_err(fail)?;
     py.import("site")
-        .and_then(|site| site.call_method1("addsitedir", (site_packages.to_string_lossy().as_ref(),)))
+        .and_then(|site| {
+            site.call_method1("addsitedir", (site_packages.to_string_lossy().as_ref(),))
+        })
         .map_err(fail)?;
     // addsitedir appends; the venv's packages must win over the base interpreter's.
     let after: Vec<String> = path.extract().map_err(fail)?;
@@ -105,7 +108,10 @@ fn promote_libpython() -> Result<(), String> {
     // SAFETY: dli_fname is a NUL-terminated path owned by the loader; RTLD_NOLOAD loads nothing
     // new, it only changes the flags of the library already mapped.
     let handle = unsafe {
-        libc::dlopen(info.dli_fname, libc::RTLD_NOW | libc::RTLD_GLOBAL | libc::RTLD_NOLOAD)
+        libc::dlopen(
+            info.dli_fname,
+            libc::RTLD_NOW | libc::RTLD_GLOBAL | libc::RTLD_NOLOAD,
+        )
     };
     if handle.is_null() {
         // SAFETY: as above, a NUL-terminated string.
@@ -141,16 +147,25 @@ pub fn start() -> Result<Py<PyModule>, String> {
                 .unwrap_or_default();
             let hint = match (&venv, guest) {
                 (_, true) => "install gymnasium into the Python that loads the plugin".to_string(),
-                (Some((_, shown)), _) => format!("{shown} has no gymnasium: pip install gymnasium there, or set {VENV_VAR} to a venv that has it"),
-                (None, _) => format!("set {VENV_VAR} (or activate a venv: VIRTUAL_ENV) to a venv with gymnasium installed; scripts/setup_python.sh makes .venv-python/"),
+                (Some((_, shown)), _) => format!(
+                    "{shown} has no gymnasium: pip install gymnasium there, or set {VENV_VAR} to a venv that has it"
+                ),
+                (None, _) => format!(
+                    "set {VENV_VAR} (or activate a venv: VIRTUAL_ENV) to a venv with gymnasium installed; scripts/setup_python.sh makes .venv-python/"
+                ),
             };
             return Err(format!(
                 "cannot import gymnasium ({e}); searched sys.path = {searched}. Fix: {hint}"
             ));
         }
         let code = CString::new(ADAPTER).map_err(|e| format!("adapter.py: {e}"))?;
-        let module = PyModule::from_code(py, &code, c"maple_env_gymnasium/adapter.py", c"maple_env_gymnasium_adapter")
-            .map_err(|e| format!("loading the plugin's adapter.py: {e}"))?;
+        let module = PyModule::from_code(
+            py,
+            &code,
+            c"maple_env_gymnasium/adapter.py",
+            c"maple_env_gymnasium_adapter",
+        )
+        .map_err(|e| format!("loading the plugin's adapter.py: {e}"))?;
         Ok(module.unbind())
     })
 }
