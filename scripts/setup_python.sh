@@ -2,7 +2,9 @@
 # The Python side of maple: the git-ignored venv .venv-python/ (Gymnasium and MuJoCo pinned as in
 # scripts/requirements-gymnasium.txt, maturin, pytest; python/requirements-dev.txt), the release
 # plugins and `maple` binary the package and its tests use, and the package itself
-# (`pip install ./python`, built by maturin into the repository's target/).
+# (`pip install ./python`, built by maturin into the repository's target/), and the plugin that
+# runs Gymnasium envs inside `maple` (env_plugins/gymnasium, linked against the venv's Python,
+# built into target/gymnasium/: not next to `maple`, so no other command starts Python).
 # Idempotent: the venv is kept when its pins hold, cargo and maturin rebuild only what changed.
 #
 #   scripts/setup_python.sh                  # release build (what a user installs; the benchmarks)
@@ -48,6 +50,11 @@ cp -P third_party/mujoco/lib/libmujoco.so* "$PLUGINS"/
 
 PATH="$VENV/bin:$PATH" PYO3_PYTHON="$VENV/bin/python" "$VENV/bin/python" -m pip install --quiet --no-build-isolation \
     --no-deps --force-reinstall --config-settings=build-args="--profile $PROFILE" ./python
+# Gymnasium envs as a maple plugin (env_plugins/gymnasium/README.md): its own workspace and
+# target folder; PYO3_PYTHON also records the venv the plugin falls back to.
+PYO3_PYTHON="$VENV/bin/python" cargo build --profile "$PROFILE" \
+    --manifest-path env_plugins/gymnasium/Cargo.toml --target-dir "$CARGO_TARGET_DIR/gymnasium"
+echo "$CARGO_TARGET_DIR/gymnasium/$OUT_DIR/libmaple_env_gymnasium.so" > "$VENV/maple-gym-plugin"
 # The binary of the same build, which the tests train and reuse with (python/tests/conftest.py).
 echo "$CARGO_TARGET_DIR/$OUT_DIR/maple" > "$VENV/maple-bin"
 echo "$PROFILE" > "$VENV/maple-profile"

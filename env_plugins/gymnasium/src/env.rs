@@ -99,7 +99,7 @@ impl GymEnv {
                 )));
             }
         }
-        Python::attach(|py| {
+        crate::python::attach(|py| {
             let m = module.bind(py);
             let adapter =
                 make_adapter(py, m, &offered.entry, task, Some(offered.max_episode_steps))
@@ -123,7 +123,7 @@ impl GymEnv {
             .adapter
             .as_ref()
             .ok_or_else(|| PluginError::invalid(format!("{}: the instance was closed", self.id)))?;
-        Python::attach(|py| {
+        crate::python::attach(|py| {
             let out = args(py).and_then(|a| adapter.bind(py).call_method1(method, a));
             out.and_then(|o| read(&o)).map_err(|e| PluginError {
                 code: maple_env_abi::MAPLE_ERR_INTERNAL,
@@ -186,7 +186,7 @@ impl PluginEnv for GymEnv {
 impl Drop for GymEnv {
     fn drop(&mut self) {
         if let Some(adapter) = self.adapter.take() {
-            Python::attach(|py| {
+            crate::python::attach(|py| {
                 // An exception while closing is of no use to anyone: the instance is gone.
                 let _ = adapter.bind(py).call_method0("close");
                 drop(adapter);

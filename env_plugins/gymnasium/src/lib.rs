@@ -51,7 +51,7 @@ fn loaded() -> &'static Result<Loaded, String> {
 fn load() -> Result<Loaded, String> {
     let (entries, source) = config::load()?;
     let module = python::start()?;
-    let envs = Python::attach(|py| {
+    let envs = python::attach(|py| {
         let m = module.bind(py);
         entries
             .into_iter()

@@ -18,6 +18,50 @@ pub const VENV_VAR: &str = "MAPLE_GYM_VENV";
 /// The venv of the interpreter the plugin was built against (build.rs), if any.
 const BUILD_VENV: Option<&str> = option_env!("MAPLE_GYM_BUILD_VENV");
 
+/// Whether the plugin started the interpreter (inside `maple`) rather than joining a running one.
+/// Then no thread holds the GIL outside this plugin's own calls.
+static OWNER: std::sync::atomic::AtomicBool = std::sync::atomic::AtomicBool::new(false);
+
+/// Runs `f` attached to the interpreter, with the thread's Python thread state pinned when the
+/// plugin owns the interpreter (inside `maple`; see [`pin_thread_state`]). In a running Python
+/// (a guest) nothing is pinned: the calling thread may hold the GIL already.
+///
+/// Calls of several threads queue on the GIL itself. A plain mutex in front of it was tried and
+/// measured slower at 2 threads (0.88× of 1 thread against 1.32× without), since the work
+/// outside Python (the host's checks, the caller's own) no longer overlapped.
+pub fn attach<R>(f: impl for<'py> FnOnce(Python<'py>) -> R) -> R {
+    if OWNER.load(std::sync::atomic::Ordering::Acquire) {
+        pin_thread_state();
+    }
+    Python::attach(f)
+}
+
+thread_local! {
+    /// Whether this OS thread has its own Python thread state for good.
+    static PINNED: std::cell::Cell<bool> = const { std::cell::Cell::new(false) };
+}
+
+/// Gives this thread a Python thread state that outlives the call. `Python::attach` on a thread
+/// without one creates a thread state and deletes it again on every call (PyGILState_Ensure and
+/// Release), which was most of the cost of a step on maple's worker threads; with one pinned,
+/// attaching is a plain take of the GIL. The state is never freed: a thread that ends leaves
+/// its few kilobytes behind (maple's worker pools live for a whole run), and the interpreter is
+/// never finalised.
+fn pin_thread_state() {
+    if PINNED.with(|p| p.replace(true)) {
+        return;
+    }
+    // SAFETY: the interpreter is initialised (OWNER is set after Python::initialize) and this
+    // thread is not attached: the plugin owns the interpreter, so only its own calls take the
+    // GIL, and none of them calls `attach` again from inside Python. Ensure takes the GIL
+    // with a new thread state whose count stays 1; SaveThread releases the GIL and keeps the
+    // state, which later PyGILState_Ensure calls on this thread find and reuse.
+    unsafe {
+        pyo3::ffi::PyGILState_Ensure();
+        pyo3::ffi::PyEval_SaveThread();
+    }
+}
+
 /// The Python side (src/adapter.py), compiled once.
 const ADAPTER: &str = include_str!("adapter.py");
 
@@ -133,6 +177,7 @@ pub fn start() -> Result<Py<PyModule>, String> {
     if !guest {
         promote_libpython()?;
         Python::initialize();
+        OWNER.store(true, std::sync::atomic::Ordering::Release);
     }
     Python::attach(|py| {
         let venv = if guest { None } else { chosen_venv() };
