@@ -1,12 +1,13 @@
 """What the GIL costs: env steps/s of a Gymnasium env through maple-env-gymnasium against
 Gymnasium's own loop in Python, side by side in one run (BENCHMARKS.md).
 
-Each of the --runs rounds measures, one after the other: Gymnasium's loop in this Python (1
+Each of the --runs rounds measures, back to back: Gymnasium's loop in this Python (1
 env), then `maple bench envs` on gym:<env> (the plugin inside `maple`, a process with no Python:
 1 thread, 2 threads at once, 2 processes at once). The figures are the medians of the rounds.
 Both loops do the same work: uniform random actions, the first reset with seed 1, a reset with
 seed 1 + t on termination or truncation (maple's loop: `maple bench envs`, cli/src/bench_envs.rs;
-a Discrete action is the argmax of uniform scores, so it is uniform too).
+a Discrete action is the argmax of uniform scores, so it is uniform too). The ratios are the
+medians of each round's own ratios, which drifting load from other processes disturbs less.
 
     .venv-python/bin/python env_plugins/gymnasium/bench/gil.py \
         --maple target/release/maple --plugin target/gymnasium/release/libmaple_env_gymnasium.so
@@ -67,14 +68,19 @@ def main() -> None:
         for k in ("abi_1t", "abi_2t", "abi_2proc"):
             rows[k].append(m[k])
     med = {k: statistics.median(v) for k, v in rows.items()}
+    # Ratios are taken within a round (its contenders ran back to back), then their median: on a
+    # shared machine the load drifts between rounds more than within one.
+    def ratio(num, den):
+        return statistics.median(n / d for n, d in zip(rows[num], rows[den]))
+
     print("| env | Gymnasium loop (Python) | plugin 1 thread | plugin 2 threads | plugin 2 processes "
           "| 1 thread / Gymnasium | 2 threads / 1 thread | 2 processes / 1 thread |")
     print("| --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: |")
     print(f"| {a.env} | {med['gym']:.0f} | {med['abi_1t']:.0f} | {med['abi_2t']:.0f} | "
-          f"{med['abi_2proc']:.0f} | {med['abi_1t'] / med['gym']:.2f} | "
-          f"{med['abi_2t'] / med['abi_1t']:.2f} | {med['abi_2proc'] / med['abi_1t']:.2f} |")
-    print(f"(env steps/s, medians of {a.runs} rounds of {a.steps} steps per thread/process; "
-          f"gymnasium {gymnasium.__version__}, numpy {np.__version__})")
+          f"{med['abi_2proc']:.0f} | {ratio('abi_1t', 'gym'):.2f} | "
+          f"{ratio('abi_2t', 'abi_1t'):.2f} | {ratio('abi_2proc', 'abi_1t'):.2f} |")
+    print(f"(env steps/s: medians of {a.runs} rounds of {a.steps} steps per thread/process; ratios: "
+          f"medians of the rounds' own ratios; gymnasium {gymnasium.__version__}, numpy {np.__version__})")
     print(json.dumps(rows))
 
 
