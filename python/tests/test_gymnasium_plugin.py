@@ -247,3 +247,13 @@ def test_a_venv_without_gymnasium_is_refused_naming_what_to_set(maple_bin, gym_p
     r = run(maple_bin, gym_plugin, "envs", "list", extra_env={"MAPLE_GYM_VENV": str(tmp_path)})
     assert r.returncode > 0
     assert "cannot import gymnasium" in r.stderr and f"MAPLE_GYM_VENV={tmp_path} has no gymnasium" in r.stderr, r.stderr
+
+
+def test_fixed_make_kwargs_and_the_step_limit_of_the_envs_file_reach_the_env(maple_bin, gym_plugin, tmp_path):
+    envs = write(tmp_path, '[[env]]\nid = "CartPole-v1"\nmax_episode_steps = 100\n'
+                           'make_kwargs = { sutton_barto_reward = true }\n')
+    r = run(maple_bin, gym_plugin, "envs", "check", "gym:CartPole-v1", "--json", envs_file=envs, check=True)
+    checks = {c["name"]: c["detail"] for c in json.loads(r.stdout)["checks"]}
+    assert "/ 100 steps" in checks["spec"], checks["spec"]
+    # Sutton and Barto's reward is 0 on a step that does not end the episode (Gymnasium's is 1).
+    assert checks["step"].startswith("reward 0 "), checks["step"]
