@@ -157,11 +157,11 @@ fn q1(a: Q1Args) -> anyhow::Result<ExitCode> {
     long.write(&c.out.join("q1.csv"))?;
     let header = header("q1", c, &base);
     let scale = format!(
-        "m = {}, N = {}, T ≤ {}, {} seeds",
+        "m = {}, N = {}, T ≤ {}, {}",
         base.train_tasks,
         base.depth,
         base.iterations,
-        c.seeds.len()
+        report::seeds(c.seeds.len())
     );
     let json = report::write_table(
         &c.out.join("q1_table"),
@@ -332,10 +332,10 @@ fn q3(a: Q3Args) -> anyhow::Result<ExitCode> {
             }
         }
         let scale = format!(
-            "T ≤ {}, {} unseen test tasks, {} seeds",
+            "T ≤ {}, {} unseen test tasks, {}",
             base.iterations,
             a.test_tasks,
-            c.seeds.len()
+            report::seeds(c.seeds.len())
         );
         let train = |d: &CellData| Some(d.train_return);
         let test_of = |d: &CellData| d.test.as_ref().map(|t| t.mean_return);
@@ -397,10 +397,10 @@ fn q3(a: Q3Args) -> anyhow::Result<ExitCode> {
     let json = report::write_table(
         &c.out.join("q3_table"),
         &format!(
-            "Q3 on {}: train and test returns ({} unseen test tasks, {} seeds)",
+            "Q3 on {}: train and test returns ({} unseen test tasks, {})",
             c.env,
             a.test_tasks,
-            c.seeds.len()
+            report::seeds(c.seeds.len())
         ),
         header,
         &report::table(&all),

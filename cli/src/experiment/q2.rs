@@ -141,13 +141,13 @@ fn write_files(
     super::report::write_test_tasks(&c.out.join("test_tasks.csv"), &names, test)?;
     curves::write_long(&c.out.join("q2.csv"), "q2", COLUMN, MEANING, all)?;
     let scale = format!(
-        "m = {}, N = {}, T ≤ {}, K = {}, {} unseen test tasks, {} seeds",
+        "m = {}, N = {}, T ≤ {}, a snapshot every {} iterations, {} unseen test tasks, {}",
         base.train_tasks,
         base.depth,
         base.iterations,
         a.snapshot_every,
         a.test_tasks,
-        c.seeds.len()
+        super::report::seeds(c.seeds.len())
     );
     let mut header = super::header("q2", c, base);
     header["snapshot_every"] = serde_json::json!(a.snapshot_every);

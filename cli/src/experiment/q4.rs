@@ -144,13 +144,13 @@ pub(super) fn run(a: Q4Args) -> anyhow::Result<ExitCode> {
     super::report::write_test_tasks(&c.out.join("test_tasks.csv"), &names, &test)?;
     curves::write_long(&c.out.join("q4.csv"), "q4", COLUMN, MEANING, &all)?;
     let scale = format!(
-        "m = {}, N = {}, T ≤ {}, {} fine-tune iterations, {} unseen test tasks, {} seeds",
+        "m = {}, N = {}, T ≤ {}, {} fine-tune iterations, {} unseen test tasks, {}",
         base.train_tasks,
         base.depth,
         base.iterations,
         a.finetune_iterations,
         a.test_tasks,
-        c.seeds.len()
+        super::report::seeds(c.seeds.len())
     );
     let mut header = super::header("q4", c, &base);
     header["finetune_iterations"] = serde_json::json!(a.finetune_iterations);

@@ -458,3 +458,12 @@ pub(crate) fn sweep_figure(
             .collect()
     })
 }
+
+/// "1 seed", "3 seeds": a count with its noun, for titles.
+pub fn seeds(n: usize) -> String {
+    if n == 1 {
+        "1 seed".into()
+    } else {
+        format!("{n} seeds")
+    }
+}
