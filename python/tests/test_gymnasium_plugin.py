@@ -17,21 +17,6 @@ ROOT = Path(__file__).resolve().parents[2]
 FIXTURES = Path(__file__).resolve().parent
 
 
-@pytest.fixture(scope="session")
-def gym_plugin() -> Path:
-    """$MAPLE_GYM_PLUGIN, else the plugin scripts/setup_python.sh built against this venv."""
-    if "MAPLE_GYM_PLUGIN" in os.environ:
-        path = Path(os.environ["MAPLE_GYM_PLUGIN"])
-    else:
-        record = Path(sys.prefix) / "maple-gym-plugin"
-        if not record.is_file():
-            pytest.fail(f"{record} is missing: run scripts/setup_python.sh, then this venv's python")
-        path = Path(record.read_text().strip())
-    if not path.is_file():
-        pytest.fail(f"{path} is missing: run scripts/setup_python.sh first")
-    return path
-
-
 def run(maple_bin, plugin, *args, envs_file=None, extra_env=None, check=False):
     """`maple ARGS --plugin PLUGIN` with the envs file (default: the compiled-in one)."""
     env = dict(os.environ)
