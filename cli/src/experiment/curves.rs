@@ -205,7 +205,7 @@ pub(crate) fn figure(title: &str, x_label: &str, y_label: &str, curves: &[SeedCu
             optimizers.push(c.cfg.optimizer);
         }
     }
-    let mut fig = Figure::new(title);
+    let mut fig = Figure::new(title).with_colour_order(&super::report::METHOD_COLOURS);
     for o in optimizers {
         let mine: Vec<&SeedCurve> = curves.iter().filter(|c| c.cfg.optimizer == o).collect();
         let mut methods: Vec<&str> = Vec::new();

@@ -297,6 +297,21 @@ fn optimizers(results: &[&CellResult]) -> Vec<OptimizerName> {
     out
 }
 
+/// Every name a method's series takes in an experiment's figures, each with
+/// its fixed colour (the i-th palette colour): Q1 draws Single, Q2 and Q4
+/// Neighbor, Q3 the NoGrouping methods, Q4 None, and a method keeps its
+/// colour from one figure to the next.
+pub(crate) const METHOD_COLOURS: [&str; 8] = [
+    "maple-p",
+    "maple-r",
+    "lstm",
+    "neighbor",
+    "single",
+    "nogrouping-p",
+    "nogrouping-r",
+    "none",
+];
+
 /// A figure with one panel per optimizer of `results`, each holding the
 /// series `panel` makes of that optimizer's cells.
 fn per_optimizer(
@@ -306,7 +321,7 @@ fn per_optimizer(
     results: &[&CellResult],
     series: impl Fn(&[&CellResult]) -> Vec<Series>,
 ) -> Figure {
-    let mut fig = Figure::new(title);
+    let mut fig = Figure::new(title).with_colour_order(&METHOD_COLOURS);
     for o in optimizers(results) {
         let mine: Vec<&CellResult> = results
             .iter()
@@ -465,5 +480,23 @@ pub fn seeds(n: usize) -> String {
         "1 seed".into()
     } else {
         format!("{n} seeds")
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::METHOD_COLOURS;
+
+    #[test]
+    fn every_method_name_of_a_figure_has_its_own_fixed_colour() {
+        let mut names: Vec<&str> = maple_core::maple::Method::ALL.iter().map(|m| m.1).collect();
+        names.push("neighbor");
+        for n in &names {
+            assert!(METHOD_COLOURS.contains(n), "`{n}` has no fixed colour");
+        }
+        for (i, n) in METHOD_COLOURS.iter().enumerate() {
+            assert!(!METHOD_COLOURS[..i].contains(n), "`{n}` listed twice");
+        }
+        assert!(METHOD_COLOURS.len() <= 8, "the palette has 8 colours");
     }
 }

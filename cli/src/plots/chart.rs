@@ -233,6 +233,11 @@ pub struct Figure {
     pub columns: usize,
     /// Width and height of each panel in pixels (default 640 × 400).
     pub panel_size: (u32, u32),
+    /// Series names whose colour is fixed: the i-th takes the palette's i-th
+    /// colour in every figure that lists it, so a method is drawn alike in
+    /// figures that show different methods; other names take the colours
+    /// after these, in order of first appearance.
+    pub colour_order: Vec<String>,
 }
 
 impl Figure {
@@ -242,7 +247,14 @@ impl Figure {
             panels: Vec::new(),
             columns: 0,
             panel_size: (640, 400),
+            colour_order: Vec::new(),
         }
+    }
+
+    /// The same figure with [`Figure::colour_order`] set to `names`.
+    pub fn with_colour_order(mut self, names: &[&str]) -> Self {
+        self.colour_order = names.iter().map(|n| n.to_string()).collect();
+        self
     }
 
     pub fn with_panel(mut self, panel: Panel) -> Self {
@@ -264,15 +276,25 @@ impl Figure {
     /// its style and whether any series of that name has a band.
     fn legend(&self) -> Vec<(String, RGBColor, Style, bool)> {
         let mut entries: Vec<(String, RGBColor, Style, bool)> = Vec::new();
+        let mut unlisted = 0;
         for s in self.panels.iter().flat_map(|p| &p.series) {
             match entries.iter_mut().find(|e| e.0 == s.name) {
                 Some(e) => e.3 |= s.band.is_some(),
-                None => entries.push((
-                    s.name.clone(),
-                    PALETTE[entries.len() % PALETTE.len()],
-                    s.style,
-                    s.band.is_some(),
-                )),
+                None => {
+                    let slot = match self.colour_order.iter().position(|n| *n == s.name) {
+                        Some(i) => i,
+                        None => {
+                            unlisted += 1;
+                            self.colour_order.len() + unlisted - 1
+                        }
+                    };
+                    entries.push((
+                        s.name.clone(),
+                        PALETTE[slot % PALETTE.len()],
+                        s.style,
+                        s.band.is_some(),
+                    ))
+                }
             }
         }
         entries

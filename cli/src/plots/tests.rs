@@ -176,6 +176,41 @@ fn non_finite_points_are_left_out_break_the_line_and_are_counted() {
 }
 
 #[test]
+fn a_name_in_the_colour_order_has_its_colour_whatever_else_the_figure_shows() {
+    let order = ["maple-p", "maple-r", "lstm", "neighbor"];
+    // Q2-like: maple-r first; Q4-like: a name outside the order first.
+    let q2 = Figure::new("a").with_colour_order(&order).with_panel(
+        Panel::new("racos", "iteration", "return")
+            .with_series(Series::line("maple-r", rising(0.0)))
+            .with_series(Series::line("neighbor", rising(1.0))),
+    );
+    let q4 = Figure::new("b").with_colour_order(&order).with_panel(
+        Panel::new("racos", "iteration", "return")
+            .with_series(Series::line("none", rising(0.0)))
+            .with_series(Series::line("neighbor", rising(1.0)))
+            .with_series(Series::line("other", rising(2.0))),
+    );
+    // A name's line and its legend sample: two polylines of its colour each.
+    let strokes = |fig: &Figure| {
+        let svg = fig.to_svg().unwrap();
+        let doc = parse(&svg);
+        PALETTE
+            .iter()
+            .map(|c| count(&doc, "polyline", "stroke", &hex(*c)))
+            .collect::<Vec<usize>>()
+    };
+    assert_eq!(strokes(&q2), [0, 2, 0, 2, 0, 0, 0, 0]);
+    // Names outside the order take the colours after it, in order of appearance.
+    assert_eq!(strokes(&q4), [0, 0, 0, 2, 2, 2, 0, 0]);
+    // Without an order, colours follow first appearance as before.
+    let plain = Figure::new("c").with_panel(
+        Panel::new("racos", "iteration", "return")
+            .with_series(Series::line("neighbor", rising(0.0))),
+    );
+    assert_eq!(strokes(&plain), [2, 0, 0, 0, 0, 0, 0, 0]);
+}
+
+#[test]
 fn a_figure_without_panels_is_refused() {
     let dir = tempfile::tempdir().unwrap();
     let err = Figure::new("nothing")
