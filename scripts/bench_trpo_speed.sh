@@ -20,7 +20,7 @@ for t in 1 2; do
   echo "maple-trpo threads=$t steps=$steps wall_s=$w cpu_s=$c wall_per_1M=$(echo "$w * 1000000 / $steps" | bc) load=$(cut -d' ' -f1 /proc/loadavg)"
 done
 for t in 1 2; do
-  RAYON_NUM_THREADS=$t cargo test -q --release -p maple-trpo --test trpo -- --ignored --nocapture 2>&1 | grep "TRPO update"
+  RAYON_NUM_THREADS=$t cargo test -q --release -p maple-trpo --test trpo -- --ignored --nocapture --test-threads 1 2>&1 | grep "TRPO update"
 done
 if [ -x .venv-sb3/bin/python ]; then
   .venv-sb3/bin/python scripts/bench_sb3_trpo.py --steps "$sb3_steps" --json 2>/dev/null | tail -1
