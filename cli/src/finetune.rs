@@ -87,7 +87,7 @@ pub(crate) fn finetune_one(
     let backend = if fresh {
         backend.clone()
     } else {
-        backend.warm_started(&start.policy.params)
+        backend.warm_started(&start.policy.params, problem.param_bound)
     };
     let make = |s: u64, budget: &Budget| backend.for_budget(budget).make(s);
     Ok(finetune::finetune(

@@ -58,6 +58,16 @@ impl std::fmt::Display for OptimizerName {
     }
 }
 
+/// CMA-ES's σ₀ for a search that starts from a trained policy, as a fraction
+/// of `param_bound` (a fresh search takes 0.3, [`Objective::initial_step`]).
+/// The fresh step spreads the first population over a third of the box and
+/// throws a good start away in the first iteration: fine-tuning HalfCheetah-v5
+/// from MAPLE-R and LSTM starts, σ₀ 0.1 kept the start and ended highest of
+/// 0.3, 0.1 and 0.03 (RESULTS.md, "σ₀ of a warm-started CMA-ES").
+///
+/// [`Objective::initial_step`]: maple_core::search::Objective::initial_step
+pub const WARM_START_SIGMA0: f64 = 0.1;
+
 /// One backend with its settings; [`BackendConfig::check`] validates them once,
 /// [`BackendConfig::make`] builds an optimizer for a seed.
 #[derive(Debug, Clone, PartialEq)]
@@ -104,16 +114,29 @@ impl BackendConfig {
 
     /// The settings for a search that starts from `params` (fine-tuning):
     /// TRPO through `initial`; RACOS with the problem's initial point (the
-    /// warm start) forced among its first samples. CMA-ES needs nothing: its
-    /// mean starts at the problem's initial point, which is the warm start.
-    pub fn warm_started(&self, params: &[f64]) -> BackendConfig {
+    /// warm start) forced among its first samples; CMA-ES, whose mean starts
+    /// at the problem's initial point (the warm start), with the smaller step
+    /// [`WARM_START_SIGMA0`] · `param_bound` unless `[cmaes] sigma0` is set.
+    pub fn warm_started(&self, params: &[f64], param_bound: f64) -> BackendConfig {
         match self {
             Self::Trpo(c) => Self::Trpo(TrpoConfig {
                 initial: Some(params.to_vec()),
                 ..c.clone()
             }),
             Self::Racos(c) => Self::Racos(c.clone().with_initial_point(true)),
-            Self::Cmaes(_) => self.clone(),
+            Self::Cmaes(c) => Self::Cmaes(CmaEsConfig {
+                sigma0: self.warm_sigma0(param_bound),
+                ..c.clone()
+            }),
+        }
+    }
+
+    /// CMA-ES's σ₀ for a search warm-started by [`BackendConfig::warm_started`]
+    /// (`None` for the other backends).
+    pub fn warm_sigma0(&self, param_bound: f64) -> Option<f64> {
+        match self {
+            Self::Cmaes(c) => Some(c.sigma0.unwrap_or(WARM_START_SIGMA0 * param_bound)),
+            _ => None,
         }
     }
 
@@ -151,6 +174,27 @@ mod tests {
         assert_eq!(own.for_budget(&Budget::iterations(2)), own);
         let cma = BackendConfig::Cmaes(CmaEsConfig::default());
         assert_eq!(cma.for_budget(&Budget::iterations(2)), cma);
+    }
+
+    #[test]
+    fn a_warm_started_cma_es_takes_the_smaller_step_unless_the_user_set_one() {
+        let warm = |c: CmaEsConfig| match BackendConfig::Cmaes(c).warm_started(&[0.5; 3], 2.0) {
+            BackendConfig::Cmaes(c) => c.sigma0,
+            _ => unreachable!(),
+        };
+        assert_eq!(warm(CmaEsConfig::default()), Some(WARM_START_SIGMA0 * 2.0));
+        let own = CmaEsConfig::default().with_sigma0(0.7).unwrap();
+        assert_eq!(warm(own), Some(0.7));
+        // A fresh search keeps the objective's step (sigma0 unset).
+        let fresh = BackendConfig::Cmaes(CmaEsConfig::default());
+        assert_eq!(fresh.for_budget(&Budget::iterations(3)), fresh);
+        // TRPO starts from the parameters, RACOS samples them first.
+        let BackendConfig::Trpo(t) =
+            BackendConfig::Trpo(TrpoConfig::default()).warm_started(&[0.5; 3], 2.0)
+        else {
+            unreachable!()
+        };
+        assert_eq!(t.initial, Some(vec![0.5; 3]));
     }
 
     #[test]

@@ -1055,6 +1055,29 @@ fn experiment_q4_maple_starts_fine_tuning_above_none_and_a_killed_run_resumes() 
     assert_eq!(strip(&whole), strip(&cut));
     let t2: Value = serde_json::from_str(&stdout2).unwrap();
     assert_eq!(table["rows"], t2["rows"]);
+
+    // A CMA-ES fine-tune written before warm starts had their own σ₀ (no
+    // `warm_sigma0`) is fine-tuned again, not read back: its poisoned returns
+    // are gone and the curves are the ones computed above.
+    let file = whole.join("runs/maple-r-cmaes-N2-m6-s1/finetune.json");
+    let mut old: Value = serde_json::from_str(&read(&file)).unwrap();
+    assert_eq!(old["warm_sigma0"], 0.1, "PointGoal's param_bound is 1");
+    old.as_object_mut().unwrap().remove("warm_sigma0");
+    for curve in old["curves"].as_array_mut().unwrap() {
+        for point in curve.as_array_mut().unwrap() {
+            point["ret"] = 1e9.into();
+        }
+    }
+    std::fs::write(&file, serde_json::to_string(&old).unwrap()).unwrap();
+    let before = strip(&whole);
+    let (stdout3, stderr3) = maple_ok(&strs(&q4_args(&whole, &cfg)));
+    assert_eq!(strip(&whole), before);
+    let t3: Value = serde_json::from_str(&stdout3).unwrap();
+    assert_eq!(table["rows"], t3["rows"]);
+    assert!(
+        stderr3.contains("maple-r-cmaes-N2-m6-s1: test task 0"),
+        "the old fine-tune was not redone: {stderr3}"
+    );
 }
 
 #[test]

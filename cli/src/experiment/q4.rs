@@ -52,6 +52,11 @@ struct Finetunes {
     test: TestTasks,
     optimizer: String,
     iterations: u64,
+    /// CMA-ES's σ₀ of a fine-tune from the meta-policy (`None`: a fresh start
+    /// or another optimizer). A file without it was written before warm
+    /// starts had their own σ₀ and is fine-tuned again, not read back.
+    #[serde(default)]
+    warm_sigma0: Option<f64>,
     /// One curve per test task, in order (the first `curves.len()` tasks done).
     curves: Vec<Vec<FinetunePoint>>,
 }
@@ -192,14 +197,25 @@ fn finetune_cell(
     std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
     let path = dir.join("finetune.json");
     let optimizer = cfg.optimizer.to_string();
+    let resolved = cfg.resolve()?;
+    let warm_sigma0 = match start {
+        Start::Meta => resolved.backend.warm_sigma0(cfg.problem.param_bound),
+        Start::None => None,
+    };
     let mut done = std::fs::read_to_string(&path)
         .ok()
         .and_then(|t| serde_json::from_str::<Finetunes>(&t).ok())
-        .filter(|f| f.test == *test && f.optimizer == optimizer && f.iterations == iterations)
+        .filter(|f| {
+            f.test == *test
+                && f.optimizer == optimizer
+                && f.iterations == iterations
+                && f.warm_sigma0 == warm_sigma0
+        })
         .unwrap_or(Finetunes {
             test: test.clone(),
             optimizer,
             iterations,
+            warm_sigma0,
             curves: Vec::new(),
         });
     if done.curves.len() >= test.tasks.len() {
@@ -208,7 +224,6 @@ fn finetune_cell(
         return Ok(done.curves);
     }
     let factory = cfg.factory(registry)?;
-    let resolved = cfg.resolve()?;
     let meta = match start {
         Start::Meta => Some(MetaPolicy::load(&dir.join("meta_policy.json"))?),
         Start::None => None,
