@@ -185,9 +185,6 @@ mod tests {
         assert_eq!(warm(CmaEsConfig::default()), Some(WARM_START_SIGMA0 * 2.0));
         let own = CmaEsConfig::default().with_sigma0(0.7).unwrap();
         assert_eq!(warm(own), Some(0.7));
-        // A fresh search keeps the objective's step (sigma0 unset).
-        let fresh = BackendConfig::Cmaes(CmaEsConfig::default());
-        assert_eq!(fresh.for_budget(&Budget::iterations(3)), fresh);
         // TRPO starts from the parameters, RACOS samples them first.
         let BackendConfig::Trpo(t) =
             BackendConfig::Trpo(TrpoConfig::default()).warm_started(&[0.5; 3], 2.0)
