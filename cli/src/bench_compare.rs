@@ -134,10 +134,10 @@ pub fn run(a: BenchCompareArgs) -> anyhow::Result<ExitCode> {
     let method = |r: &cells::CellResult| r.cell.cfg.method.to_string();
     report::point_figure(
         &format!(
-            "{}: test return on {} unseen tasks (mean ± std over {} seeds)",
+            "{}: test return on {} unseen tasks (mean ± std over {})",
             a.env,
             a.test_tasks,
-            a.seeds.len()
+            report::seeds(a.seeds.len())
         ),
         "mean return over test tasks",
         &all,
@@ -147,10 +147,10 @@ pub fn run(a: BenchCompareArgs) -> anyhow::Result<ExitCode> {
     .save(&a.out.join("compare_test_return"))?;
     report::curve_figure(
         &format!(
-            "{}: training curves at {} env steps per policy ({} seeds)",
+            "{}: training curves at {} env steps per policy ({})",
             a.env,
             a.env_steps,
-            a.seeds.len()
+            report::seeds(a.seeds.len())
         ),
         &all,
         true,
