@@ -483,6 +483,18 @@ fn experiment_q3_sweeps_share_test_tasks_and_a_killed_run_resumes_to_the_same_re
     ] {
         assert!(small.join(f).is_file(), "{f} missing");
     }
+    // The sweep figures: a train and a test panel per optimizer, a line per
+    // method named as the method (so drawn in its fixed colour).
+    for f in ["q3_depth.svg", "q3_tasks.svg"] {
+        let svg = std::fs::read_to_string(small.join(f)).unwrap();
+        for text in ["racos: train", "racos: test", "maple-p", "maple-r"] {
+            assert!(svg.lines().any(|l| l.trim() == text), "{f} lacks {text}");
+        }
+        assert!(
+            !svg.contains("maple-p test"),
+            "{f}: a series per method and value"
+        );
+    }
     let long = csv_rows(&small.join("q3.csv"));
     assert_eq!(long[0].join(","), LONG_HEADER);
     let col = |name: &str| long[0].iter().position(|c| c == name).unwrap();

@@ -341,12 +341,8 @@ fn q3(a: Q3Args) -> anyhow::Result<ExitCode> {
         let test_of = |d: &CellData| d.test.as_ref().map(|t| t.mean_return);
         let is = |m: MethodName| move |r: &CellResult| r.cell.cfg.method == m;
         let (p, r) = (is(MethodName::MapleP), is(MethodName::MapleR));
-        let maple_series: [report::SweepSeries<'_>; 4] = [
-            ("maple-p train", &p, &train),
-            ("maple-p test", &p, &test_of),
-            ("maple-r train", &r, &train),
-            ("maple-r test", &r, &test_of),
-        ];
+        let methods: [report::SweepMethod<'_>; 2] = [("maple-p", &p), ("maple-r", &r)];
+        let values: [report::SweepValue<'_>; 2] = [("train", &train), ("test", &test_of)];
         let y = "mean return (mean ± std over seeds)";
         match sweep {
             Sweep::Depth => report::sweep_figure(
@@ -358,7 +354,8 @@ fn q3(a: Q3Args) -> anyhow::Result<ExitCode> {
                 y,
                 &mine,
                 |r| r.cell.cfg.depth as f64,
-                &maple_series,
+                &methods,
+                &values,
             )
             .save(&c.out.join("q3_depth"))?,
             Sweep::Tasks => report::sweep_figure(
@@ -370,7 +367,8 @@ fn q3(a: Q3Args) -> anyhow::Result<ExitCode> {
                 y,
                 &mine,
                 |r| r.cell.cfg.train_tasks as f64,
-                &maple_series,
+                &methods,
+                &values,
             )
             .save(&c.out.join("q3_tasks"))?,
             Sweep::Grouping => report::point_figure(

@@ -429,29 +429,38 @@ pub(crate) fn point_figure(
     )
 }
 
-/// One line of a sweep figure: its name, which cells it takes and the value
-/// it reads from each.
-pub(crate) type SweepSeries<'a> = (
-    &'a str,
-    &'a dyn Fn(&CellResult) -> bool,
-    &'a dyn Fn(&CellData) -> Option<f64>,
-);
+/// The methods of a sweep figure: a method's name (its fixed colour in
+/// [`METHOD_COLOURS`]) and which cells are its.
+pub(crate) type SweepMethod<'a> = (&'a str, &'a dyn Fn(&CellResult) -> bool);
 
-/// A sweep: per optimizer, per series name, the mean ± std over seeds of
-/// `value` against `x` (the swept setting).
+/// What a sweep figure reads from a cell: a panel label ("train", "test")
+/// and the value.
+pub(crate) type SweepValue<'a> = (&'a str, &'a dyn Fn(&CellData) -> Option<f64>);
+
+/// A sweep: per optimizer one panel per value (train, test), and in each a
+/// line per method with the mean ± std over seeds of the value against `x`
+/// (the swept setting). A method is drawn in its own colour in every panel.
 pub(crate) fn sweep_figure(
     title: &str,
     x_label: &str,
     y_label: &str,
     results: &[&CellResult],
     x: impl Fn(&CellResult) -> f64,
-    series: &[SweepSeries<'_>],
+    methods: &[SweepMethod<'_>],
+    values: &[SweepValue<'_>],
 ) -> Figure {
-    per_optimizer(title, x_label, y_label, results, |mine| {
-        series
+    let mut fig = Figure::new(title).with_colour_order(&METHOD_COLOURS);
+    fig.columns = values.len();
+    for o in optimizers(results) {
+        let mine: Vec<&CellResult> = results
             .iter()
-            .map(|(n, keep, value)| {
-                let seeds = distinct_by(mine, |r| r.cell.cfg.seed);
+            .copied()
+            .filter(|r| r.cell.cfg.optimizer == o)
+            .collect();
+        let seeds = distinct_by(&mine, |r| r.cell.cfg.seed);
+        for (label, value) in values {
+            let mut panel = Panel::new(format!("{o}: {label}"), x_label, y_label);
+            for (name, keep) in methods {
                 let runs: Vec<Vec<(f64, f64)>> = seeds
                     .iter()
                     .map(|&s| {
@@ -468,10 +477,15 @@ pub(crate) fn sweep_figure(
                     })
                     .filter(|p| !p.is_empty())
                     .collect();
-                Series::mean_std(*n, &runs)
-            })
-            .collect()
-    })
+                let series = Series::mean_std(*name, &runs);
+                if !series.points.is_empty() {
+                    panel = panel.with_series(series);
+                }
+            }
+            fig = fig.with_panel(panel);
+        }
+    }
+    fig
 }
 
 /// "1 seed", "3 seeds": a count with its noun, for titles.

@@ -245,10 +245,21 @@ impl<'o> Executor<'o> {
             }
             guard.end_iteration();
             iteration += 1;
-            let current_cost = match optimizer.current() {
-                Some(p) => guard.score(p, iteration)?,
-                None => None,
-            };
+            // Score the solution as it stands while the optimizer finishes the
+            // iteration on another worker: the two touch disjoint state, so the
+            // results are those of running one after the other.
+            let current = optimizer.current().map(<[f64]>::to_vec);
+            let mut finished = Ok(Vec::new());
+            let mut current_cost = Ok(None);
+            rayon::in_place_scope(|s| {
+                s.spawn(|_| finished = optimizer.finish_iter());
+                if let Some(p) = &current {
+                    current_cost = guard.score(p, iteration);
+                }
+            });
+            let mut metrics = report.metrics;
+            metrics.extend(finished?);
+            let current_cost = current_cost?;
             let counts = guard.counts();
             let record = IterRecord {
                 iteration,
@@ -259,7 +270,7 @@ impl<'o> Executor<'o> {
                 mean_cost: report.mean_cost,
                 current_cost,
                 wall_time: offset + start.elapsed().as_secs_f64(),
-                metrics: report.metrics,
+                metrics,
             };
             for o in self.observers.iter_mut() {
                 o.observe(&record, optimizer, guard.inner())?;

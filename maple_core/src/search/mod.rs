@@ -172,6 +172,15 @@ pub trait Optimizer: Send {
     fn init(&mut self, problem: &mut dyn Problem) -> Result<(), SearchError>;
     /// One iteration: draw/evaluate through the problem, update the internal state.
     fn next_iter(&mut self, problem: &mut dyn Problem) -> Result<IterReport, SearchError>;
+    /// Work of the iteration `next_iter` just ran that cannot change
+    /// [`Optimizer::current`] (TRPO's value fit). The executor runs it on the
+    /// thread pool while it scores `current()`, because that scoring is often one
+    /// serial episode that would leave the other cores idle; it calls it after
+    /// every `next_iter` and before any [`Optimizer::save_state`]. Returns metrics
+    /// for the iteration's record. Default: nothing left to do.
+    fn finish_iter(&mut self) -> Result<Vec<(String, f64)>, SearchError> {
+        Ok(Vec::new())
+    }
     /// The solution to deploy and its cost: the best candidate evaluated so far
     /// for derivative-free methods (CMA-ES, RACOS); for TRPO, which evaluates
     /// no candidates, the current policy and the cost of its last batch.

@@ -423,6 +423,18 @@ pub struct Trpo {
     config: TrpoConfig,
     seed: u64,
     state: Option<TrpoState>,
+    /// The value fit of the last iteration, when [`Optimizer::next_iter`] left it
+    /// to [`Optimizer::finish_iter`] (run alongside the executor's scoring episode).
+    pending: Option<ValueFit>,
+}
+
+/// Step 7 of an iteration, split off from steps 1-6: the critic's regression
+/// inputs and targets and the minibatch RNG of that iteration. It changes only the
+/// value network, never the policy that `current()` returns.
+struct ValueFit {
+    inputs: DMatrix<f64>,
+    returns: Vec<f64>,
+    rng: seed::Rng,
 }
 
 /// The samples of a batch as matrices, one row per step, episodes in order.
@@ -457,6 +469,7 @@ impl Trpo {
             config,
             seed,
             state: None,
+            pending: None,
         })
     }
 
@@ -481,6 +494,17 @@ impl Trpo {
     /// Fails unless [`Trpo::initialize`] (or [`Optimizer::init`]) ran first or a
     /// state was loaded.
     pub fn step(&mut self, source: &mut dyn TrajectorySource) -> Result<IterReport, SearchError> {
+        let mut report = self.step_policy(source)?;
+        report.metrics.extend(self.fit_pending()?);
+        Ok(report)
+    }
+
+    /// Steps 1-6 of [`Trpo::step`], leaving the value fit (step 7) pending.
+    fn step_policy(
+        &mut self,
+        source: &mut dyn TrajectorySource,
+    ) -> Result<IterReport, SearchError> {
+        self.fit_pending()?;
         if self.state.is_none() {
             return Err(SearchError::Other(
                 "trpo is not initialised: Optimizer::init (called by the executor) comes first"
@@ -496,7 +520,33 @@ impl Trpo {
             .ok_or_else(|| SearchError::Other("uninitialised".into()))?;
         // 1. Collect: whole Gaussian episodes `μ_θ(s) + σ ⊙ ε` over every task.
         let batch = source.sample(&st.params, &st.log_std, self.config.steps_per_iteration)?;
-        self.update(&batch)
+        let (report, fit) = self.update_policy(&batch)?;
+        self.pending = Some(fit);
+        Ok(report)
+    }
+
+    /// Step 7 of the last iteration if it is still pending: Adam on the critic;
+    /// the iteration's mean minibatch loss as the `losses/value` metric.
+    fn fit_pending(&mut self) -> Result<Vec<(String, f64)>, SearchError> {
+        let Some(mut fit) = self.pending.take() else {
+            return Ok(Vec::new());
+        };
+        let st = self
+            .state
+            .as_mut()
+            .ok_or_else(|| SearchError::State("a value fit without a policy".into()))?;
+        let vf = Net::new(&Mlp {
+            sizes: st.value_sizes.clone(),
+        });
+        let loss = fit_value(
+            &self.config,
+            &vf,
+            st,
+            &fit.inputs,
+            &fit.returns,
+            &mut fit.rng,
+        );
+        Ok(vec![("losses/value".into(), loss)])
     }
 
     /// Set up for `policy`: the policy-mean parameters (orthogonal init or the
@@ -508,6 +558,15 @@ impl Trpo {
 
     /// Steps 2–7 of [`Trpo::step`] on a batch sampled with the current policy.
     pub fn update(&mut self, batch: &Batch) -> Result<IterReport, SearchError> {
+        self.fit_pending()?;
+        let (mut report, fit) = self.update_policy(batch)?;
+        self.pending = Some(fit);
+        report.metrics.extend(self.fit_pending()?);
+        Ok(report)
+    }
+
+    /// Steps 2–6 on `batch`: the new policy, and the value fit still to do.
+    fn update_policy(&mut self, batch: &Batch) -> Result<(IterReport, ValueFit), SearchError> {
         let config = &self.config;
         let st = self
             .state
@@ -594,15 +653,19 @@ impl Trpo {
             beta,
         );
 
-        // 7. Value fit: Adam on the MSE to the GAE returns, shuffled minibatches.
-        let mut rng = seed::rng(self.seed, "trpo/critic-minibatches", st.iteration);
-        let value_loss = fit_value(config, &vf, st, &data.inputs, &returns, &mut rng);
+        // 7. Value fit: Adam on the MSE to the GAE returns, shuffled minibatches,
+        //    returned to the caller (it does not change the policy).
+        let fit = ValueFit {
+            inputs: data.inputs,
+            returns,
+            rng: seed::rng(self.seed, "trpo/critic-minibatches", st.iteration),
+        };
 
         st.iteration += 1;
         let cost = -batch.mean_return();
         st.last_cost = Some(cost);
         let std = st.log_std.iter().map(|l| l.exp()).sum::<f64>() / st.log_std.len().max(1) as f64;
-        Ok(IterReport {
+        let report = IterReport {
             best_cost: cost,
             mean_cost: cost,
             metrics: vec![
@@ -611,7 +674,6 @@ impl Trpo {
                     "losses/surrogate_improvement".into(),
                     ls.surrogate_improvement,
                 ),
-                ("losses/value".into(), value_loss),
                 ("losses/line_search_steps".into(), ls.steps as f64),
                 (
                     "losses/line_search_success".into(),
@@ -624,7 +686,8 @@ impl Trpo {
                 ("policy/std".into(), std),
             ],
             converged: None,
-        })
+        };
+        Ok((report, fit))
     }
 
     /// On the first iteration: the policy-mean parameters (orthogonal init or the
@@ -1107,7 +1170,13 @@ impl Optimizer for Trpo {
                 optimizer: "trpo",
                 needs: "a trajectory source",
             })?;
-        self.step(source)
+        self.step_policy(source)
+    }
+
+    /// The value fit of the iteration `next_iter` just ran (it cannot change
+    /// `current()`), so that the executor can score the policy meanwhile.
+    fn finish_iter(&mut self) -> Result<Vec<(String, f64)>, SearchError> {
+        self.fit_pending()
     }
 
     /// The current policy-mean parameters and −(mean return of the last batch).
@@ -1124,6 +1193,11 @@ impl Optimizer for Trpo {
     }
 
     fn save_state(&self) -> Result<serde_json::Value, SearchError> {
+        if self.pending.is_some() {
+            return Err(SearchError::State(
+                "the last iteration's value fit is pending: finish_iter comes before a save".into(),
+            ));
+        }
         serde_json::to_value(&self.state).map_err(|e| SearchError::State(e.to_string()))
     }
 
@@ -1154,6 +1228,7 @@ impl Optimizer for Trpo {
             }
         }
         self.state = st;
+        self.pending = None;
         Ok(())
     }
 }

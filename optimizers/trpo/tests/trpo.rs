@@ -194,6 +194,41 @@ fn identical_with_one_and_two_threads() {
     assert_eq!(a.1, b.1);
 }
 
+/// The executor fits the critic while it scores the policy (`finish_iter` beside
+/// `Problem::score`); that must give what running the steps one after the other
+/// gives: the same policy, σ, value losses and scores, on two threads.
+#[test]
+fn value_fit_beside_the_scoring_episode_changes_nothing() {
+    rayon::ThreadPoolBuilder::new()
+        .num_threads(2)
+        .build()
+        .unwrap()
+        .install(|| {
+            let (r, t) = run(4, 8);
+
+            let mut p = problem(mlp16(), 8);
+            let mut trpo = Trpo::new(config(), 8).unwrap();
+            trpo.init(&mut p).unwrap();
+            for (i, h) in r.history.iter().enumerate() {
+                let report = trpo.step(&mut p).unwrap();
+                p.end_iteration();
+                let score = p.score(trpo.current().unwrap(), i as u64 + 1).unwrap();
+                assert_eq!(
+                    score.map(f64::to_bits),
+                    h.current_cost.map(f64::to_bits),
+                    "score of iteration {i}"
+                );
+                let mut by_hand = report.metrics.clone();
+                let mut executor = h.metrics.clone();
+                by_hand.sort_by(|a, b| a.0.cmp(&b.0));
+                executor.sort_by(|a, b| a.0.cmp(&b.0));
+                assert_eq!(by_hand, executor, "metrics of iteration {i}");
+                assert!(h.metrics.iter().any(|(k, _)| k == "losses/value"));
+            }
+            assert_eq!(trpo.save_state().unwrap(), t.save_state().unwrap());
+        });
+}
+
 /// One task, `n_envs` parallel episode slots.
 fn single_task_problem(n_envs: usize) -> PolicyProblem {
     let factory = Arc::new(PointFactory::new(1, 1, 20));
