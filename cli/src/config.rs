@@ -564,6 +564,14 @@ impl RunConfig {
         check_policy_shape("policy", &self.policy.0)?;
         if method.recurrent() {
             check_range("lstm_hidden", self.lstm_hidden, 1..=HIDDEN_UNITS)?;
+            if self.optimizer == OptimizerName::Trpo && self.trpo.sub_sampling_factor > 1 {
+                bail!(
+                    "[trpo] sub_sampling_factor = {} needs a feed-forward policy; method {} \
+                     trains an LSTM, whose gradient runs through whole episodes (use 1)",
+                    self.trpo.sub_sampling_factor,
+                    method
+                );
+            }
         }
         Ok(())
     }
@@ -1235,6 +1243,14 @@ mod tests {
             (
                 "method = \"lstm\"\nlstm_hidden = 1000000".into(),
                 vec!["lstm_hidden", "4096"],
+            ),
+            (
+                "method = \"lstm\"\noptimizer = \"trpo\"\n[trpo]\nsub_sampling_factor = 5".into(),
+                vec!["sub_sampling_factor = 5", "LSTM", "use 1"],
+            ),
+            (
+                "optimizer = \"trpo\"\n[trpo]\nsub_sampling_factor = 0".into(),
+                vec!["sub_sampling_factor", "in [1, 1000]"],
             ),
             (
                 "[problem]\nepisodes_per_task = 100000".into(),

@@ -49,6 +49,16 @@ pub struct TrpoConfig {
     pub n_critic_updates: usize,
     /// Critic minibatch size: default 128.
     pub batch_size: usize,
+    /// sb3-contrib's `sub_sampling_factor`: the policy step (gradient,
+    /// Fisher-vector products, line search, and the advantage standardisation
+    /// before them) uses every k-th step of the batch, the critic all of it.
+    /// Default 1, the whole batch; k > 1 is a cheaper update with other numbers
+    /// (TRPO's paper ran its Fisher products on about a tenth of the batch), and
+    /// needs a feed-forward policy: the LSTM's gradient runs through whole
+    /// episodes. Left out of written settings while it is 1, so that run
+    /// folders of the exact update read as before it existed.
+    #[serde(skip_serializing_if = "is_one")]
+    pub sub_sampling_factor: usize,
     /// Standardise advantages `(A − mean) / (std + advantage_eps)` (unbiased std,
     /// as torch): default true.
     pub normalize_advantage: bool,
@@ -88,6 +98,7 @@ impl Default for TrpoConfig {
             critic_adam_betas: (0.9, 0.999),
             n_critic_updates: 10,
             batch_size: 128,
+            sub_sampling_factor: 1,
             normalize_advantage: true,
             advantage_eps: 1e-8,
             log_std_init: 0.0,
@@ -99,6 +110,13 @@ impl Default for TrpoConfig {
         }
     }
 }
+
+fn is_one(k: &usize) -> bool {
+    *k == 1
+}
+
+/// Largest [`TrpoConfig::sub_sampling_factor`].
+pub const MAX_SUB_SAMPLING_FACTOR: usize = 1000;
 
 /// Most hidden layers of the value network.
 pub const MAX_VALUE_LAYERS: usize = 16;
@@ -230,6 +248,12 @@ impl TrpoConfig {
             "in [1, 10000000]",
             self.batch_size,
             MAX_STEPS_PER_ITERATION,
+        )?;
+        size(
+            "sub_sampling_factor",
+            "in [1, 1000]",
+            self.sub_sampling_factor,
+            MAX_SUB_SAMPLING_FACTOR,
         )?;
         range(
             "n_critic_updates",

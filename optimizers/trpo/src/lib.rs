@@ -53,7 +53,8 @@ mod state;
 
 use chunks::Chunks;
 pub use config::{
-    MAX_STEPS_PER_ITERATION, MAX_VALUE_LAYERS, MAX_VALUE_WIDTH, TrpoConfig, TrpoConfigError,
+    MAX_STEPS_PER_ITERATION, MAX_SUB_SAMPLING_FACTOR, MAX_VALUE_LAYERS, MAX_VALUE_WIDTH,
+    TrpoConfig, TrpoConfigError,
 };
 #[cfg(test)]
 use critic::value_loss_grad;
@@ -73,6 +74,7 @@ use rayon::prelude::*;
 use recurrent::{LstmNet, Sequences};
 use serde::{Deserialize, Serialize};
 use state::TrpoState;
+use std::borrow::Cow;
 use thiserror::Error;
 
 /// TRPO as an [`Optimizer`] (name `trpo`) over a problem's [`TrajectorySource`].
@@ -248,7 +250,11 @@ impl Trpo {
         value_chunks.forward(&vf, &st.value_params);
         let values = column(&value_chunks.output());
         let bootstrap = column(vf.forward(&st.value_params, &data.final_inputs).output());
-        let (mut adv, returns) = gae(&data, &values, &bootstrap, config.gamma, config.gae_lambda);
+        let (adv, returns) = gae(&data, &values, &bootstrap, config.gamma, config.gae_lambda);
+        // Steps 3-6 run on every k-th step when `sub_sampling_factor` k > 1
+        // (sb3-contrib's sub-sampling, standardised on the subsample as there);
+        // the value fit (step 7) keeps the whole batch.
+        let (inputs, actions, mut adv) = data.policy_rows(adv, config.sub_sampling_factor);
         if config.normalize_advantage {
             normalize(&mut adv, config.advantage_eps);
         }
@@ -258,8 +264,11 @@ impl Trpo {
         let mut pi = match st.lstm_hidden {
             None => MeanNet::FeedForward {
                 net: &pi_net,
-                chunks: Chunks::split(&data.inputs, CHUNK_ROWS),
+                chunks: Chunks::split(&inputs, CHUNK_ROWS),
             },
+            Some(_) if config.sub_sampling_factor > 1 => {
+                return Err(sub_sampled_lstm());
+            }
             Some(hidden) => MeanNet::Recurrent(Sequences::split(
                 lstm_net(&st.policy_sizes, hidden),
                 &data.inputs,
@@ -268,15 +277,8 @@ impl Trpo {
         };
         pi.forward(&st.params);
         let old_mu = pi.output();
-        let old_log_prob = gaussian::log_prob(&old_mu, &data.actions, &st.log_std);
-        let g = policy_gradient(
-            &mut pi,
-            &st.params,
-            &old_mu,
-            &data.actions,
-            &st.log_std,
-            &adv,
-        );
+        let old_log_prob = gaussian::log_prob(&old_mu, &actions, &st.log_std);
+        let g = policy_gradient(&mut pi, &st.params, &old_mu, &actions, &st.log_std, &adv);
 
         // 4. Conjugate gradient: s ≈ (F + cI)⁻¹ g (Appendix C).
         let mut fisher = Fisher::new(&mut pi, &st.params, &st.log_std, config.cg_damping);
@@ -304,7 +306,7 @@ impl Trpo {
             config,
             LineSearchInputs {
                 pi: &mut pi,
-                actions: &data.actions,
+                actions: &actions,
                 adv: &adv,
                 old_mu: &old_mu,
                 old_log_prob: &old_log_prob,
@@ -368,6 +370,9 @@ impl Trpo {
                 });
             }
         };
+        if lstm_hidden.is_some() && self.config.sub_sampling_factor > 1 {
+            return Err(sub_sampled_lstm());
+        }
         if let Some(st) = &self.state {
             if st.policy_sizes != sizes
                 || st.lstm_hidden != lstm_hidden
@@ -440,7 +445,40 @@ impl Trpo {
     }
 }
 
+/// The refusal of `sub_sampling_factor` > 1 for an LSTM policy.
+fn sub_sampled_lstm() -> SearchError {
+    SearchError::Config {
+        optimizer: "trpo",
+        message: "`sub_sampling_factor` > 1 needs a feed-forward policy: \
+                  the LSTM's gradient runs through whole episodes"
+            .into(),
+    }
+}
+
 impl Samples {
+    /// The rows the policy step (steps 3-6) works on, with their advantages:
+    /// every `k`-th step of the batch from the first (sb3-contrib's
+    /// `[::sub_sampling_factor]`), or the whole batch, borrowed, for `k` = 1.
+    fn policy_rows(
+        &self,
+        adv: Vec<f64>,
+        k: usize,
+    ) -> (Cow<'_, DMatrix<f64>>, Cow<'_, DMatrix<f64>>, Vec<f64>) {
+        if k <= 1 {
+            return (
+                Cow::Borrowed(&self.inputs),
+                Cow::Borrowed(&self.actions),
+                adv,
+            );
+        }
+        let rows: Vec<usize> = (0..adv.len()).step_by(k).collect();
+        (
+            Cow::Owned(self.inputs.select_rows(&rows)),
+            Cow::Owned(self.actions.select_rows(&rows)),
+            rows.iter().map(|&i| adv[i]).collect(),
+        )
+    }
+
     fn from_batch(batch: &Batch, input_dim: usize, act_dim: usize) -> Result<Self, SearchError> {
         if batch.input_dim != input_dim || batch.act_dim != act_dim {
             return Err(SearchError::Other(format!(

@@ -491,3 +491,26 @@ fn partial_tables_take_the_defaults_and_unknown_keys_are_named() {
     let e = serde_json::from_str::<TrpoConfig>(r#"{"gamam": 0.9}"#).unwrap_err();
     assert!(e.to_string().contains("gamam"), "{e}");
 }
+
+#[test]
+fn sub_sampled_policy_rows_are_every_kth_step_from_the_first() {
+    let n = 7;
+    let batch = Samples {
+        inputs: DMatrix::from_fn(n, 2, |i, j| (10 * i + j) as f64),
+        actions: DMatrix::from_fn(n, 1, |i, _| -(i as f64)),
+        rewards: vec![0.0; n],
+        episodes: vec![(0, n)],
+        terminated: vec![false],
+        final_inputs: DMatrix::zeros(1, 2),
+    };
+    let adv: Vec<f64> = (0..n).map(|i| i as f64 / 10.0).collect();
+    let (x, a, d) = batch.policy_rows(adv.clone(), 3);
+    assert_eq!(x.nrows(), 3);
+    assert_eq!(x.row(2)[0], 60.0);
+    assert_eq!(x.row(1)[1], 31.0);
+    assert_eq!(a.column(0).as_slice(), &[0.0, -3.0, -6.0]);
+    assert_eq!(d, vec![0.0, 0.3, 0.6]);
+    let (x, a, d) = batch.policy_rows(adv.clone(), 1);
+    assert!(matches!(x, std::borrow::Cow::Borrowed(_)));
+    assert_eq!((x.nrows(), a.nrows(), d), (n, n, adv));
+}

@@ -460,6 +460,81 @@ fn lstm_runs_are_identical_with_one_and_two_threads_and_resume_exactly() {
     assert!(e.contains("LSTM hidden"), "{e}");
 }
 
+/// sb3-contrib's `sub_sampling_factor`: with k = 4 the policy step runs on a
+/// quarter of each batch and still learns within the KL bound; its numbers are
+/// its own (the option is not ignored), it is the same at any thread count,
+/// and settings at k = 1 are written as before the option existed.
+#[test]
+fn sub_sampled_policy_step_learns_with_other_numbers() {
+    let sub = TrpoConfig {
+        sub_sampling_factor: 4,
+        ..config()
+    };
+    let go = |threads: usize, c: TrpoConfig| {
+        rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()
+            .unwrap()
+            .install(|| {
+                let mut p = problem(mlp16(), 1);
+                let mut trpo = Trpo::new(c, 1).unwrap();
+                Executor::new(Budget::iterations(30))
+                    .optimize(&mut trpo, &mut p)
+                    .unwrap()
+            })
+    };
+    let r = go(2, sub.clone());
+    let returns: Vec<f64> = (0..r.history.len())
+        .map(|i| metric(&r, i, "charts/mean_return"))
+        .collect();
+    let first = returns[..3].iter().sum::<f64>() / 3.0;
+    let last = returns[returns.len() - 3..].iter().sum::<f64>() / 3.0;
+    assert!(last > first + 4.0, "{first} → {last}: {returns:?}");
+    for i in 0..r.history.len() {
+        assert!(metric(&r, i, "losses/kl") < 0.01);
+        // The batch itself is whole: only the policy step sub-samples it.
+        assert!(metric(&r, i, "charts/steps") >= 1000.0);
+    }
+    assert_eq!(fingerprint(&r), fingerprint(&go(1, sub.clone())));
+    assert_ne!(fingerprint(&r), fingerprint(&go(2, config())));
+
+    let written = serde_json::to_value(config()).unwrap();
+    assert!(written.get("sub_sampling_factor").is_none(), "{written}");
+    let written = serde_json::to_value(&sub).unwrap();
+    assert_eq!(written["sub_sampling_factor"], 4);
+    assert_eq!(serde_json::from_value::<TrpoConfig>(written).unwrap(), sub);
+    let zero = TrpoConfig {
+        sub_sampling_factor: 0,
+        ..config()
+    };
+    let e = Trpo::new(zero, 1).err().unwrap().to_string();
+    assert!(e.contains("sub_sampling_factor"), "{e}");
+}
+
+/// The LSTM's gradient runs through whole episodes: sub-sampling its steps is
+/// refused with the reason, before any batch is drawn.
+#[test]
+fn sub_sampling_refuses_the_lstm() {
+    let mut p = lstm_problem(1);
+    let mut trpo = Trpo::new(
+        TrpoConfig {
+            sub_sampling_factor: 2,
+            ..config()
+        },
+        1,
+    )
+    .unwrap();
+    let e = Executor::new(Budget::iterations(1))
+        .optimize(&mut trpo, &mut p)
+        .unwrap_err()
+        .to_string();
+    assert!(
+        e.contains("sub_sampling_factor") && e.contains("LSTM"),
+        "{e}"
+    );
+    assert_eq!(p.counts().env_steps, 0, "refused before sampling");
+}
+
 /// A source that hands out one fixed synthetic batch: times the update alone.
 struct Synthetic {
     policy: Policy,
