@@ -11,16 +11,24 @@
 //!
 //! Without the feature this module only refuses to run under a launcher that
 //! started several ranks (they would all write the same run folder).
+//!
+//! Files: `env_source.rs` (what a worker rebuilds an env factory from: an
+//! [`EnvSource`] and rank 0's [`PluginFile`]), `launcher.rs` (the launcher's
+//! variables: the job's size), `wire.rs` (the messages between ranks),
+//! `mpi_runner.rs` (the MPI side); this file only joins them ([`attach`],
+//! [`plugin_file`], the featureless `Cluster`).
 
-use maple_core::env::{EnvFactory, EnvSpec};
-use serde::{Deserialize, Serialize};
+use maple_core::env::EnvFactory;
 use std::sync::Arc;
 
+mod env_source;
+mod launcher;
 #[cfg(feature = "mpi")]
 mod mpi_runner;
 #[cfg(feature = "mpi")]
 mod wire;
 
+pub use env_source::{EnvSource, PluginFile};
 #[cfg(feature = "mpi")]
 pub use mpi_runner::{Cluster, attach_runner};
 
@@ -31,9 +39,9 @@ pub struct Cluster;
 
 #[cfg(not(feature = "mpi"))]
 impl Cluster {
-    /// Refuses to start as one of several ranks (see [`refuse_multi_rank`]).
+    /// Refuses to start as one of several ranks (see [`launcher::refuse_multi_rank`]).
     pub fn start() -> anyhow::Result<Cluster> {
-        refuse_multi_rank()?;
+        launcher::refuse_multi_rank()?;
         Ok(Cluster)
     }
     /// Never: without MPI there are no workers.
@@ -44,27 +52,6 @@ impl Cluster {
     pub fn serve(self, _: &crate::plugins::PluginArgs) {}
     /// Nothing to stop.
     pub fn finish(self) {}
-}
-
-/// How a worker rank rebuilds an env factory: what `Registry::factory_with_options` takes,
-/// and the plugin file rank 0 takes the env from.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct EnvSource {
-    pub id: String,
-    pub options: Option<String>,
-    pub spec_override: Option<EnvSpec>,
-    /// Rank 0's plugin file for `id` (set only in an MPI job, see [`plugin_file`]).
-    pub plugin: Option<PluginFile>,
-}
-
-/// A plugin file as rank 0 loaded it: a worker loads the same file (a plugin
-/// rank 0 found in a run folder's plugins.json, not on the command line) and
-/// refuses one whose bytes differ, since another build may compute other bits.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct PluginFile {
-    pub path: std::path::PathBuf,
-    /// As plugins.json records it (FNV-1a 64 of the file, hex).
-    pub checksum: String,
 }
 
 /// The plugin file `registry` takes env `id` from, with its checksum, when
@@ -99,32 +86,5 @@ pub fn attach(factory: Arc<dyn EnvFactory>, source: EnvSource) -> Arc<dyn EnvFac
     {
         let _ = source;
         factory
-    }
-}
-
-/// The number of processes a launcher (mpirun, srun) started for this job, from
-/// the variables it sets (OpenMPI's, PMI's, or PMIx's under a Slurm step);
-/// `None` when not launched by one. With the feature, MPI is initialised only
-/// then, so a plain run never touches MPI.
-pub fn launched_size() -> Option<usize> {
-    let var = |v: &str| std::env::var(v).ok()?.trim().parse::<usize>().ok();
-    var("OMPI_COMM_WORLD_SIZE")
-        .or_else(|| var("PMI_SIZE"))
-        .or_else(|| {
-            std::env::var_os("PMIX_RANK")?;
-            var("SLURM_STEP_NUM_TASKS").or(Some(1))
-        })
-}
-
-/// Without the `mpi` feature: refuse to run as one of several ranks.
-#[cfg(not(feature = "mpi"))]
-pub fn refuse_multi_rank() -> anyhow::Result<()> {
-    match launched_size() {
-        Some(n) if n > 1 => anyhow::bail!(
-            "this maple was built without the `mpi` feature but was started as one of {n} MPI ranks \
-             (every rank would run the whole command and write the same files): rebuild with \
-             `cargo build --release --features maple-cli/mpi` (docs/CLUSTER.md) or run it without mpirun"
-        ),
-        _ => Ok(()),
     }
 }

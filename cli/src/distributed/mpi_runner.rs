@@ -16,8 +16,8 @@
 //! MPI is process-wide by nature (one `MPI_Init` per process), so the cluster's
 //! size and settings live in one `OnceLock`, set once by [`Cluster::start`].
 
+use super::env_source::{EnvSource, PluginFile};
 use super::wire::{self, BatchMsg, BatchMsgRef, ResultMsg, TAG_BATCH, TAG_RESULT, TAG_STOP};
-use super::{EnvSource, PluginFile};
 use maple_core::env::{EnvError, EnvFactory};
 use maple_core::runner::{
     EpisodeBatch, EpisodeResult, EpisodeRunner, Task, TaskSet, WithRunner, run_local,
@@ -62,7 +62,7 @@ impl Cluster {
     /// Initialise MPI when a launcher started this process (else a cluster of one
     /// that never touches MPI). Reads `MAPLE_MPI_TIMEOUT_SECS` and `MAPLE_MPI_STATS`.
     pub fn start() -> anyhow::Result<Cluster> {
-        if super::launched_size().is_none() {
+        if super::launcher::launched_size().is_none() {
             return Ok(Cluster {
                 universe: None,
                 rank: 0,

@@ -8,7 +8,7 @@
 //! the error that stopped it. Rank 0 → every rank (tag [`TAG_STOP`], empty):
 //! the command is over.
 
-use super::EnvSource;
+use super::env_source::EnvSource;
 use maple_core::runner::Task;
 use maple_core::runner::{EpisodeBatch, EpisodeResult};
 use serde::{Deserialize, Serialize};
@@ -96,7 +96,7 @@ mod tests {
             id: "PointGoal-v0".into(),
             options: Some("{}".into()),
             spec_override: None,
-            plugin: Some(crate::distributed::PluginFile {
+            plugin: Some(crate::distributed::env_source::PluginFile {
                 path: "/opt/plugins/libmaple_env_toy.so".into(),
                 checksum: "0123456789abcdef".into(),
             }),
