@@ -21,9 +21,14 @@
 //! per-task file ([`per_task`]: train and test tasks with their parameters
 //! and returns, training tasks with their group), read by
 //! `maple experiment report` ([`claims`]).
+//!
+//! What every experiment takes and shares (the common arguments, the table
+//! header, the test tasks' seed label) is [`common`]'s; this file only
+//! declares the modules and dispatches the subcommands.
 
 pub(crate) mod cells;
 mod claims;
+mod common;
 mod curves;
 pub(crate) mod per_task;
 mod q1;
@@ -33,19 +38,8 @@ mod q4;
 pub(crate) mod report;
 pub(crate) mod settings;
 
-use crate::optimizers::OptimizerName;
-use crate::plugins::PluginArgs;
-use cells::{CellFolder, CellResult};
 use clap::Subcommand;
-use per_task::Who;
-use settings::CellSettings;
-use std::path::PathBuf;
 use std::process::ExitCode;
-
-/// The label of the experiments' test tasks' child seeds.
-const TEST_LABEL: &str = "experiment-test-task";
-/// At most this many values in a sweep (--depths, --task-counts).
-const MAX_SWEEP: usize = 64;
 
 #[derive(Subcommand)]
 pub enum ExperimentCommand {
@@ -69,82 +63,4 @@ pub fn run(c: ExperimentCommand) -> anyhow::Result<ExitCode> {
         ExperimentCommand::Q4(a) => q4::run(a),
         ExperimentCommand::Report(a) => claims::run(a),
     }
-}
-
-/// What every experiment takes.
-#[derive(clap::Args)]
-pub struct CommonArgs {
-    /// Env id (`maple envs list`).
-    #[arg(long)]
-    env: String,
-    #[command(flatten)]
-    grid: cells::GridArgs,
-    /// Env-step budget of each trained policy, the same in every cell
-    /// [default: the config file's, else none: --iterations only].
-    #[arg(long)]
-    env_steps: Option<u64>,
-    #[command(flatten)]
-    settings: CellSettings,
-    /// Output folder (cells under runs/, the combined files at the top).
-    #[arg(long)]
-    out: PathBuf,
-    /// Print the table as JSON.
-    #[arg(long)]
-    json: bool,
-    #[command(flatten)]
-    plugins: PluginArgs,
-}
-
-impl CommonArgs {
-    fn check(&self) -> anyhow::Result<(crate::config::RunConfig, Vec<OptimizerName>)> {
-        let optimizers = self.grid.check()?;
-        if let Some(b) = self.env_steps {
-            anyhow::ensure!(b >= 1, "--env-steps must be at least 1");
-        }
-        Ok((self.settings.base(&self.env, self.env_steps)?, optimizers))
-    }
-
-    fn folder(&self) -> CellFolder {
-        CellFolder {
-            out: self.out.clone(),
-            owner: &crate::run_folder::EXPERIMENT,
-            plugins: self.plugins.clone(),
-            threads: self.settings.threads,
-        }
-    }
-
-    /// Print the table (JSON with --json) once the files are written.
-    fn finish(&self, json: &serde_json::Value, md: &str) -> anyhow::Result<ExitCode> {
-        if self.json {
-            println!("{}", serde_json::to_string_pretty(json)?);
-        } else {
-            print!("{}", std::fs::read_to_string(self.out.join(md))?);
-            println!("files: {}", self.out.display());
-        }
-        Ok(ExitCode::SUCCESS)
-    }
-}
-
-/// Who the per-task rows of a trained cell are about.
-fn who<'a>(experiment: &'a str, r: &'a CellResult, method: &'a str) -> Who<'a> {
-    Who {
-        experiment,
-        cfg: &r.cell.cfg,
-        method,
-        k: r.outcome.as_ref().ok().and_then(|d| d.k),
-    }
-}
-
-/// The JSON header every experiment's table starts with.
-fn header(experiment: &str, c: &CommonArgs, base: &crate::config::RunConfig) -> serde_json::Value {
-    serde_json::json!({
-        "experiment": experiment,
-        "env": c.env,
-        "env_steps_per_policy": base.env_steps,
-        "iterations_limit": base.iterations,
-        "train_tasks": base.train_tasks,
-        "depth": base.depth,
-        "policy": base.policy.to_string(),
-        "seeds": c.grid.seeds,
-    })
 }

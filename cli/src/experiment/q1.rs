@@ -2,9 +2,9 @@
 //! against iteration and against env steps) of MAPLE-P, MAPLE-R, LSTM and Single.
 
 use super::cells::{Cell, CellResult};
+use super::common::{CommonArgs, header, who};
 use super::per_task::{self, PerTaskCsv};
 use super::report::{self, LongCsv};
-use super::{CommonArgs, header, who};
 use maple_core::maple::Method;
 use std::process::ExitCode;
 
@@ -35,7 +35,7 @@ pub(super) fn run(a: Q1Args) -> anyhow::Result<ExitCode> {
         long.add("q1", r, true)?;
     }
     long.write(&c.out.join("q1.csv"))?;
-    let names = crate::experiment::cells::param_names(&base, &c.plugins)?;
+    let names = super::cells::param_names(&base, &c.plugins)?;
     let mut per = PerTaskCsv::new(&names)?;
     for r in &all {
         if let Ok(d) = &r.outcome {

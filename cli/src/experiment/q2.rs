@@ -10,8 +10,9 @@
 //! `q2_test_curve` (SVG and PNG).
 
 use super::cells::{Cell, CellResult, TestTasks};
+use super::common::{self, CommonArgs, TEST_LABEL};
+use super::curves;
 use super::per_task::{self, PerTaskCsv, Who};
-use super::{CommonArgs, curves};
 use anyhow::Context;
 use maple_core::maple::{MetaPolicy, Method};
 use serde::{Deserialize, Serialize};
@@ -61,7 +62,7 @@ pub(super) fn run(a: Q2Args) -> anyhow::Result<ExitCode> {
         a.snapshot_every
     );
     base.snapshot_every = a.snapshot_every;
-    let test = a.test.draw(&base, &c.plugins, super::TEST_LABEL)?;
+    let test = a.test.draw(&base, &c.plugins, TEST_LABEL)?;
     let mut list = Vec::new();
     for &o in &optimizers {
         for m in METHODS {
@@ -75,7 +76,7 @@ pub(super) fn run(a: Q2Args) -> anyhow::Result<ExitCode> {
     let registry = folder.registry(&list)?;
     let pool = crate::limits::thread_pool("--threads", base.threads)?;
     let n = results.len();
-    let names = crate::experiment::cells::param_names(&base, &c.plugins)?;
+    let names = super::cells::param_names(&base, &c.plugins)?;
     let mut per = PerTaskCsv::new(&names)?;
     let mut all = Vec::new();
     for (i, r) in results.iter().enumerate() {
@@ -130,7 +131,7 @@ fn write_files(
     all: &[curves::SeedCurve],
 ) -> anyhow::Result<ExitCode> {
     let c = &a.common;
-    let names = crate::experiment::cells::param_names(base, &c.plugins)?;
+    let names = super::cells::param_names(base, &c.plugins)?;
     super::report::write_test_tasks(&c.out.join("test_tasks.csv"), &names, test)?;
     curves::write_long(&c.out.join("q2.csv"), "q2", COLUMN, MEANING, all)?;
     let scale = format!(
@@ -142,7 +143,7 @@ fn write_files(
         a.test.test_tasks,
         super::report::seeds(c.grid.seeds.len())
     );
-    let mut header = super::header("q2", c, base);
+    let mut header = common::header("q2", c, base);
     header["snapshot_every"] = serde_json::json!(a.snapshot_every);
     a.test.record(&mut header);
     let json = curves::write_table(

@@ -3,9 +3,9 @@
 //! test returns.
 
 use super::cells::{self, Cell, CellData, CellResult};
+use super::common::{CommonArgs, MAX_SWEEP, TEST_LABEL, header, who};
 use super::per_task::{self, PerTaskCsv};
 use super::report::{self, LongCsv};
-use super::{CommonArgs, MAX_SWEEP, header, who};
 use maple_core::maple::Method;
 use std::process::ExitCode;
 
@@ -79,7 +79,7 @@ pub(super) fn run(a: Q3Args) -> anyhow::Result<ExitCode> {
         counts.iter().all(|&m| m >= 1),
         "--task-counts must be at least 1 each"
     );
-    let test = a.test.draw(&base, &c.plugins, super::TEST_LABEL)?;
+    let test = a.test.draw(&base, &c.plugins, TEST_LABEL)?;
 
     // (sweep, cell); cells shared by sweeps (same folder name) run once.
     let mut planned: Vec<(Sweep, Cell)> = Vec::new();
@@ -128,7 +128,7 @@ pub(super) fn run(a: Q3Args) -> anyhow::Result<ExitCode> {
     let results = c.folder().run(&unique, Some(&test))?;
     let of = |name: &str| results.iter().find(|r| r.cell.name == name);
 
-    let names = crate::experiment::cells::param_names(&base, &c.plugins)?;
+    let names = super::cells::param_names(&base, &c.plugins)?;
     report::write_test_tasks(&c.out.join("test_tasks.csv"), &names, &test)?;
     let mut long = LongCsv::new()?;
     let mut per = PerTaskCsv::new(&names)?;

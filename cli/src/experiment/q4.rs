@@ -12,8 +12,9 @@
 //! `test_tasks.csv`, `q4_finetune` (SVG and PNG).
 
 use super::cells::{self, Cell, CellData, TestTasks};
+use super::common::{self, CommonArgs, TEST_LABEL};
+use super::curves;
 use super::per_task::{self, PerTaskCsv, Who};
-use super::{CommonArgs, TEST_LABEL, curves};
 use crate::config::RunConfig;
 use crate::finetune::{Start, finetune_one, mean_curve};
 use anyhow::Context;
@@ -104,7 +105,7 @@ pub(super) fn run(a: Q4Args) -> anyhow::Result<ExitCode> {
         }
     }
     let n = jobs.len();
-    let names = crate::experiment::cells::param_names(&base, &c.plugins)?;
+    let names = super::cells::param_names(&base, &c.plugins)?;
     let mut per = PerTaskCsv::new(&names)?;
     let mut all = Vec::new();
     for (i, (cell, ok, start)) in jobs.iter().enumerate() {
@@ -154,7 +155,7 @@ pub(super) fn run(a: Q4Args) -> anyhow::Result<ExitCode> {
     }
     per.write(&c.out.join(per_task::file_name("q4")))?;
 
-    let names = crate::experiment::cells::param_names(&base, &c.plugins)?;
+    let names = super::cells::param_names(&base, &c.plugins)?;
     super::report::write_test_tasks(&c.out.join("test_tasks.csv"), &names, &test)?;
     curves::write_long(&c.out.join("q4.csv"), "q4", COLUMN, MEANING, &all)?;
     let scale = format!(
@@ -166,7 +167,7 @@ pub(super) fn run(a: Q4Args) -> anyhow::Result<ExitCode> {
         a.test_tasks,
         super::report::seeds(c.grid.seeds.len())
     ) + &sigma0_note(&list)?;
-    let mut header = super::header("q4", c, &base);
+    let mut header = common::header("q4", c, &base);
     header["finetune_iterations"] = serde_json::json!(a.finetune_iterations);
     header["test_tasks"] = serde_json::json!(a.test_tasks);
     header["test_seed"] = serde_json::json!(a.test_seed);
