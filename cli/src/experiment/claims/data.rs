@@ -64,6 +64,19 @@ pub(crate) struct CellKey {
     pub train_tasks: u64,
 }
 
+/// Method names of one cell across experiments (Q2 and Q4 call Single's cells neighbor).
+pub(crate) fn aliases(method: &str) -> &[&str] {
+    match method {
+        "single" | "neighbor" => &["single", "neighbor"],
+        "maple-p" => &["maple-p"],
+        "maple-r" => &["maple-r"],
+        "lstm" => &["lstm"],
+        "nogrouping-p" => &["nogrouping-p"],
+        "nogrouping-r" => &["nogrouping-r"],
+        _ => &[],
+    }
+}
+
 /// What the report reads from one source.
 #[derive(Debug, Clone, Default)]
 pub(crate) struct Source {

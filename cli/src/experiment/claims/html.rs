@@ -15,9 +15,9 @@
 //! table that cannot be read is named with the reason, not fatal. Links to run
 //! folders are relative to `--out`, so the page and the folders move together.
 
-use super::data::Source;
+use super::data::{self, Source};
 use super::rule::{RuleParams, Verdict};
-use super::{CellSide, Row, TABLE_HEADER};
+use super::table::{self, CellSide, Row, TABLE_HEADER};
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 
@@ -196,7 +196,7 @@ fn experiments(h: &mut String, src: &Source) {
             h.push_str("<tr>");
             for (key, _) in cols {
                 let text = match key {
-                    "train_return" | "test_return" => super::pm(
+                    "train_return" | "test_return" => table::pm(
                         f(&format!("{key}_mean")),
                         f(&format!("{key}_std")),
                         seeds.unwrap_or(0) as usize,
@@ -225,7 +225,7 @@ fn note(h: &mut String, text: &str) {
 /// The claims table, as claims.md has it, with a column of links to the cells.
 fn claims(h: &mut String, i: usize, rows: &[&Row], cells: &Cells) {
     let _ = writeln!(h, "<h3 id=\"s{i}-claims\">Claims</h3>");
-    let legend = super::legend(rows);
+    let legend = table::legend(rows);
     if !legend.is_empty() {
         let items: Vec<String> = legend
             .iter()
@@ -241,7 +241,7 @@ fn claims(h: &mut String, i: usize, rows: &[&Row], cells: &Cells) {
     for r in rows.iter().filter(|r| r.verdict != Verdict::NoData) {
         let class = r.verdict.as_str().replace(' ', "-");
         let _ = write!(h, "<tr class=\"claim v-{class}\">");
-        for (c, text) in super::table_cells(r).iter().enumerate() {
+        for (c, text) in table::table_cells(r).iter().enumerate() {
             let text = esc(text);
             match c {
                 6..=9 => {
@@ -258,7 +258,7 @@ fn claims(h: &mut String, i: usize, rows: &[&Row], cells: &Cells) {
         let _ = writeln!(h, "<td>{}</td></tr>", cells.links(r));
     }
     h.push_str("</table></div>\n");
-    let missing = super::missing(rows);
+    let missing = table::missing(rows);
     if !missing.is_empty() {
         let _ = writeln!(
             h,
@@ -618,7 +618,7 @@ impl Cells {
 
     /// The linked folder of a side's cell on `seed`.
     fn find(&self, side: &CellSide, optimizer: &str, seed: u64) -> Option<(&str, &str)> {
-        let names: Vec<String> = super::aliases(side.method)
+        let names: Vec<String> = data::aliases(side.method)
             .iter()
             .copied()
             .chain((side.method == "none").then_some("none"))

@@ -3,20 +3,26 @@
 //! declared rule ([`rule`], docs/REPORT.md) applied to per-seed and, where
 //! the experiment wrote them, per-task returns. Files: `claims.md`,
 //! `claims.csv`, `claims.json` in `--out`; the table (or the JSON) on stdout.
+//!
+//! Files: [`data`] reads the sources, [`list`] names the comparisons,
+//! [`rule`] judges them, [`table`] holds the table's rows and texts (shared
+//! with [`html`], the page); this file evaluates each comparison into a row
+//! and writes the files.
 
 mod data;
 mod html;
 mod list;
 mod rule;
+mod table;
 
-use data::{CellKey, Source};
+use data::{CellKey, Source, aliases};
 use list::{At, Comparison, KCheck, Side};
-use rule::{Interval, Kind, RuleParams, SeedPair, Verdict};
-use serde::Serialize;
+use rule::{Kind, RuleParams, SeedPair, Verdict};
 use std::collections::BTreeMap;
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
+use table::{CellSide, Row, TABLE_HEADER, ks, legend, missing, seed_list, table_cells};
 
 /// At most this many bootstrap resamples per row.
 const MAX_RESAMPLES: usize = 1_000_000;
@@ -92,69 +98,6 @@ pub(crate) fn run(a: ReportArgs) -> anyhow::Result<ExitCode> {
     Ok(ExitCode::SUCCESS)
 }
 
-/// One row of the claims table.
-#[derive(Debug, Clone, Serialize)]
-pub(crate) struct Row {
-    pub source: String,
-    pub question: String,
-    pub claim: String,
-    pub env: String,
-    pub optimizer: String,
-    pub scale: String,
-    /// The measure of A (and of B, unless `measure_b` says otherwise).
-    pub measure: String,
-    pub measure_b: Option<String>,
-    /// Their short names (the markdown table's).
-    #[serde(skip)]
-    pub short: String,
-    #[serde(skip)]
-    pub short_b: Option<String>,
-    pub a: String,
-    pub b: String,
-    pub a_mean: Option<f64>,
-    pub a_std: Option<f64>,
-    pub b_mean: Option<f64>,
-    pub b_std: Option<f64>,
-    /// K of each paired seed, A and B (None: not recorded).
-    pub a_k: Vec<Option<usize>>,
-    pub b_k: Vec<Option<usize>>,
-    /// The paired seeds.
-    pub seeds: Vec<u64>,
-    /// Seeds on which the claim holds (d > 0, or |d| within the margin).
-    pub wins: Option<usize>,
-    /// Tasks per seed of A and B (None: seed-level only).
-    pub tasks: Option<(usize, usize)>,
-    /// "per task" or "seed-level only".
-    pub data: String,
-    pub diff: Option<Interval>,
-    /// The half-width of "about equal" (A ≈ B claims).
-    pub margin: Option<f64>,
-    pub verdict: Verdict,
-    pub reason: String,
-    /// The cells of A and B (their run folders are linked in report.html);
-    /// None for rows about no single pair of cells.
-    #[serde(skip)]
-    pub cells: Option<[CellSide; 2]>,
-}
-
-/// The cells of one side of a row, one per seed of the row.
-#[derive(Debug, Clone, PartialEq)]
-pub(crate) struct CellSide {
-    pub method: &'static str,
-    pub depth: u64,
-    pub train_tasks: u64,
-}
-
-impl CellSide {
-    fn of(s: &Side) -> Self {
-        Self {
-            method: s.method,
-            depth: s.depth,
-            train_tasks: s.train_tasks,
-        }
-    }
-}
-
 /// A side's numbers on one seed.
 #[derive(Debug, Clone, PartialEq)]
 struct SeedValue {
@@ -179,19 +122,6 @@ fn at_value(points: &[(u64, f64)], at: At) -> f64 {
                 .sum();
             area / (last.0 - first.0) as f64
         }
-    }
-}
-
-/// Method names of one cell across experiments (Q2 and Q4 call Single's cells neighbor).
-fn aliases(method: &str) -> &[&str] {
-    match method {
-        "single" | "neighbor" => &["single", "neighbor"],
-        "maple-p" => &["maple-p"],
-        "maple-r" => &["maple-r"],
-        "lstm" => &["lstm"],
-        "nogrouping-p" => &["nogrouping-p"],
-        "nogrouping-r" => &["nogrouping-r"],
-        _ => &[],
     }
 }
 
@@ -378,14 +308,6 @@ fn mean_std(v: &[f64]) -> (f64, f64) {
     let m = rule::mean(v);
     let var = v.iter().map(|x| (x - m).powi(2)).sum::<f64>() / v.len().max(1) as f64;
     (m, var.sqrt())
-}
-
-fn seed_list(seeds: &[u64]) -> String {
-    seeds
-        .iter()
-        .map(u64::to_string)
-        .collect::<Vec<_>>()
-        .join(", ")
 }
 
 /// The row of one comparison (verdict `no data` when a side has no rows).
@@ -681,13 +603,6 @@ fn num(v: Option<f64>) -> String {
     v.map_or(String::new(), |x| x.to_string())
 }
 
-fn ks(v: &[Option<usize>]) -> String {
-    v.iter()
-        .map(|k| k.map_or("?".into(), |k| k.to_string()))
-        .collect::<Vec<_>>()
-        .join("/")
-}
-
 fn write_csv(path: &Path, rows: &[Row], params: &RuleParams) -> anyhow::Result<()> {
     let mut csv = crate::csv_file::CsvFile::new([
         "source",
@@ -771,116 +686,6 @@ fn to_json(
         "sources": sources.iter().map(|s| serde_json::json!({"label": s.label, "files": s.files})).collect::<Vec<_>>(),
         "rows": rows,
     }))
-}
-
-/// `mean ± std` over seeds (the mean alone for one seed).
-fn pm(m: Option<f64>, s: Option<f64>, n: usize) -> String {
-    super::report::mean_pm_std(m, s, n)
-}
-
-/// The claims table's columns (claims.md and report.html).
-pub(crate) const TABLE_HEADER: [&str; 13] = [
-    "Q",
-    "claim (A < B)",
-    "env",
-    "optimizer",
-    "scale",
-    "measure",
-    "A: mean ± std over seeds (K)",
-    "B",
-    "d = B − A [95 % CI]",
-    "seeds (holds on)",
-    "data",
-    "verdict",
-    "reason",
-];
-
-/// The measures named in `rows`, (short name, full name), in order of first appearance.
-pub(crate) fn legend(rows: &[&Row]) -> Vec<(String, String)> {
-    let mut legend: Vec<(String, String)> = Vec::new();
-    for r in rows {
-        for (s, n) in [(&r.short, &r.measure)]
-            .into_iter()
-            .chain(r.short_b.iter().zip(r.measure_b.iter()))
-        {
-            if !s.is_empty() && !legend.iter().any(|l| &l.0 == s && &l.1 == n) {
-                legend.push((s.clone(), n.clone()));
-            }
-        }
-    }
-    legend
-}
-
-/// A row with data as the claims table writes it, one text per [`TABLE_HEADER`] column.
-pub(crate) fn table_cells(r: &Row) -> [String; 13] {
-    let n = r.seeds.len();
-    let side = |label: &str, m: Option<f64>, s: Option<f64>, k: &[Option<usize>]| {
-        let k = if k.iter().any(Option::is_some) {
-            format!(" (K {})", ks(k))
-        } else {
-            String::new()
-        };
-        if m.is_none() {
-            label.to_string()
-        } else {
-            format!("{label} {}{k}", pm(m, s, n))
-        }
-    };
-    let measure = match &r.short_b {
-        Some(b) => format!("A: {}; B: {b}", r.short),
-        None => r.short.clone(),
-    };
-    let d = r.diff.map_or("—".into(), |d| {
-        let margin = r
-            .margin
-            .map_or(String::new(), |m| format!(", margin ±{m:.2}"));
-        format!("{:.2} [{:.2}, {:.2}]{margin}", d.mean, d.low, d.high)
-    });
-    let seeds = match r.wins {
-        Some(w) => format!("{} ({w} of {n})", seed_list(&r.seeds)),
-        None => "—".into(),
-    };
-    let data = match r.tasks {
-        Some((ta, tb)) if ta == tb => format!("{} ({ta} tasks)", r.data),
-        Some((ta, tb)) => format!("{} ({ta} / {tb} tasks)", r.data),
-        None => r.data.clone(),
-    };
-    [
-        r.question.clone(),
-        r.claim.clone(),
-        r.env.clone(),
-        r.optimizer.clone(),
-        r.scale.clone(),
-        measure,
-        side(&r.a, r.a_mean, r.a_std, &r.a_k),
-        side(&r.b, r.b_mean, r.b_std, &r.b_k),
-        d,
-        seeds,
-        data,
-        r.verdict.as_str().into(),
-        r.reason.clone(),
-    ]
-}
-
-/// The claims without data, one phrase each (the "No data:" line).
-pub(crate) fn missing(rows: &[&Row]) -> Vec<String> {
-    rows.iter()
-        .filter(|r| r.verdict == Verdict::NoData)
-        .map(|r| {
-            format!(
-                "{} {} ({} / {}{})",
-                r.question,
-                r.claim,
-                r.env,
-                r.optimizer,
-                if r.scale.is_empty() {
-                    String::new()
-                } else {
-                    format!(", {}", r.scale)
-                }
-            )
-        })
-        .collect()
 }
 
 fn markdown(sources: &[Source], rows: &[Row], params: &RuleParams) -> String {
