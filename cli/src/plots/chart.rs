@@ -1,11 +1,24 @@
 //! Line and marker charts: a [`Figure`] of [`Panel`]s of [`Series`].
 
-use super::{Draw, DrawResult, FONT, PALETTE, caption, fmt_tick};
+use super::labels::{caption, fmt_tick};
+use super::render::{Draw, DrawResult, FONT};
 use plotters::coord::Shift;
 use plotters::prelude::*;
 use plotters::style::text_anchor::{HPos, Pos, VPos};
 use std::ops::Range;
 use std::path::Path;
+
+/// Line colours in order of first appearance (the matplotlib "tab10" hues).
+pub(super) const PALETTE: [RGBColor; 8] = [
+    RGBColor(0x1f, 0x77, 0xb4),
+    RGBColor(0xd6, 0x27, 0x28),
+    RGBColor(0x2c, 0xa0, 0x2c),
+    RGBColor(0xff, 0x7f, 0x0e),
+    RGBColor(0x94, 0x67, 0xbd),
+    RGBColor(0x8c, 0x56, 0x4b),
+    RGBColor(0xe3, 0x77, 0xc2),
+    RGBColor(0x17, 0xbe, 0xcf),
+];
 
 /// Height of a figure's title strip, in pixels.
 const TITLE_H: u32 = 40;
@@ -264,12 +277,12 @@ impl Figure {
 
     /// Writes `stem.svg` and `stem.png` (any extension of `stem` is replaced). Fails on a figure without panels.
     pub fn save(&self, stem: &Path) -> anyhow::Result<()> {
-        super::save(self, stem, &format!("figure `{}`", self.title))
+        super::render::save(self, stem, &format!("figure `{}`", self.title))
     }
 
     #[cfg(test)]
     pub fn to_svg(&self) -> anyhow::Result<String> {
-        super::render_svg(self)
+        super::render::render_svg(self)
     }
 
     /// Distinct series names in order of first appearance, each with its colour,

@@ -1,6 +1,7 @@
 //! A matrix drawn as coloured cells with a colour bar.
 
-use super::{Draw, DrawResult, FONT, caption, fmt_tick};
+use super::labels::{caption, fmt_tick};
+use super::render::{Draw, DrawResult, FONT};
 use plotters::coord::Shift;
 use plotters::prelude::*;
 use plotters::style::text_anchor::{HPos, Pos, VPos};
@@ -26,7 +27,7 @@ pub struct HeatMap {
 impl HeatMap {
     /// Writes `stem.svg` and `stem.png` (any extension of `stem` is replaced). Fails on an empty or ragged matrix.
     pub fn save(&self, stem: &Path) -> anyhow::Result<()> {
-        super::save(self, stem, &format!("heat map `{}`", self.title))
+        super::render::save(self, stem, &format!("heat map `{}`", self.title))
     }
 
     /// Lowest and highest finite value ((0, 1) if none).

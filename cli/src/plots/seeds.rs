@@ -1,6 +1,6 @@
 //! Curves of several seeds summarised as a mean line with a ±std band.
 
-use super::Series;
+use super::chart::Series;
 
 impl Series {
     /// The mean of `runs` (one curve per seed) with a band of ± one standard

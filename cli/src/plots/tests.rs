@@ -2,9 +2,12 @@
 //! name with one colour across panels, bands drawn, non-finite values left out
 //! by the stated rule. Elements are counted in the SVG; PNG pixels are not compared.
 
+use super::chart::{Figure, PALETTE, Panel, Series};
+use super::heat_map::HeatMap;
 use super::heat_map::colour;
+use super::render::Draw;
 use super::seeds::mean_std;
-use super::*;
+use plotters::prelude::*;
 
 fn parse(svg: &str) -> roxmltree::Document<'_> {
     let doc = roxmltree::Document::parse(svg).expect("the SVG file is well-formed XML");
