@@ -187,28 +187,15 @@ impl LoadedPlugin {
             let name = std::str::from_utf8(&bytes[..end])
                 .map_err(|_| bad(format!("the name of task parameter #{i} is not UTF-8")))?
                 .to_owned();
-            if name.is_empty() || out.iter().any(|t| t.name == name) {
-                return Err(bad(format!(
-                    "task parameter #{i}: name {name:?} is empty or repeated"
-                )));
-            }
-            let (low, high, default_value) = (p.low, p.high, p.default_value);
-            if !(low.is_finite()
-                && high.is_finite()
-                && default_value.is_finite()
-                && low <= default_value
-                && default_value <= high)
-            {
-                return Err(bad(format!(
-                    "task parameter `{name}`: bounds [{low}, {high}] with default {default_value} are not finite with low <= default <= high"
-                )));
-            }
-            out.push(TaskParamSpec {
+            let spec = TaskParamSpec {
                 name,
-                low,
-                high,
-                default_value,
-            });
+                low: p.low,
+                high: p.high,
+                default_value: p.default_value,
+            };
+            let spec =
+                check_task_param(spec, &out, &format!("task parameter #{i}: name")).map_err(bad)?;
+            out.push(spec);
         }
         Ok(Some(out))
     }
@@ -837,6 +824,34 @@ unsafe fn read_array<T: Copy>(p: *const T, n: u32, what: &str) -> Result<Vec<T>,
     Ok(unsafe { std::slice::from_raw_parts(p, n as usize) }.to_vec())
 }
 
+/// Checks one task parameter, of the static table or of an ABI 1.3 report,
+/// against the header's rules and returns it: a name neither empty nor one of
+/// `seen` (the parameters before it), bounds and default finite with
+/// `low <= default <= high`. The error is the problem in words; a bad name is
+/// written after `name_label` (`task parameter name "x" is empty or repeated`).
+fn check_task_param(
+    p: TaskParamSpec,
+    seen: &[TaskParamSpec],
+    name_label: &str,
+) -> Result<TaskParamSpec, String> {
+    let name = &p.name;
+    if name.is_empty() || seen.iter().any(|t| t.name == *name) {
+        return Err(format!("{name_label} {name:?} is empty or repeated"));
+    }
+    let (low, high, default_value) = (p.low, p.high, p.default_value);
+    if !(low.is_finite()
+        && high.is_finite()
+        && default_value.is_finite()
+        && low <= default_value
+        && default_value <= high)
+    {
+        return Err(format!(
+            "task parameter `{name}`: bounds [{low}, {high}] with default {default_value} are not finite with low <= default <= high"
+        ));
+    }
+    Ok(p)
+}
+
 /// Checks one env declaration and copies it into an [`EnvSpec`].
 ///
 /// # Safety
@@ -898,28 +913,13 @@ unsafe fn read_desc(d: &MapleEnvDesc) -> Result<EnvSpec, String> {
         // SAFETY: forwarded contract.
         let name = unsafe { read_str(p.name) }
             .map_err(|e| ctx(format!("task parameter #{i} name {e}")))?;
-        if name.is_empty() || task_params.iter().any(|t: &TaskParamSpec| t.name == name) {
-            return Err(ctx(format!(
-                "task parameter name {name:?} is empty or repeated"
-            )));
-        }
-        let (low, high, default_value) = (p.low, p.high, p.default_value);
-        if !(low.is_finite()
-            && high.is_finite()
-            && default_value.is_finite()
-            && low <= default_value
-            && default_value <= high)
-        {
-            return Err(ctx(format!(
-                "task parameter `{name}`: bounds [{low}, {high}] with default {default_value} are not finite with low <= default <= high"
-            )));
-        }
-        task_params.push(TaskParamSpec {
+        let spec = TaskParamSpec {
             name,
-            low,
-            high,
-            default_value,
-        });
+            low: p.low,
+            high: p.high,
+            default_value: p.default_value,
+        };
+        task_params.push(check_task_param(spec, &task_params, "task parameter name").map_err(ctx)?);
     }
     // SAFETY: forwarded contract (n_reward_terms entries).
     let raw_terms =
@@ -987,6 +987,46 @@ mod tests {
         head[18..20].copy_from_slice(&ours.to_le_bytes());
         std::fs::write(&path, &head).unwrap();
         assert_eq!(foreign_elf(&path), None);
+    }
+
+    /// The one task-parameter check of the static table and of an ABI 1.3
+    /// report: each caller's wording of a bad name, one wording of bad bounds.
+    #[test]
+    fn a_task_parameter_is_checked_alike_from_the_table_and_from_a_report() {
+        let spec = |name: &str, low, high, default_value| TaskParamSpec {
+            name: name.into(),
+            low,
+            high,
+            default_value,
+        };
+        let seen = [spec("p", 0.0, 1.0, 0.5)];
+        let ok = check_task_param(spec("q", 0.0, 1.0, 1.0), &seen, "task parameter name");
+        assert_eq!(ok, Ok(spec("q", 0.0, 1.0, 1.0)));
+        let e = check_task_param(spec("p", 0.0, 1.0, 0.5), &seen, "task parameter name");
+        assert_eq!(
+            e.unwrap_err(),
+            "task parameter name \"p\" is empty or repeated"
+        );
+        let e = check_task_param(spec("", 0.0, 1.0, 0.5), &[], "task parameter #1: name");
+        assert_eq!(
+            e.unwrap_err(),
+            "task parameter #1: name \"\" is empty or repeated"
+        );
+        for bad in [
+            spec("q", f64::NAN, 1.0, 0.5),
+            spec("q", 0.0, f64::INFINITY, 0.5),
+            spec("q", 2.0, 1.0, 1.5),
+            spec("q", 0.0, 1.0, 3.0),
+        ] {
+            let want = format!(
+                "task parameter `q`: bounds [{}, {}] with default {} are not finite with low <= default <= high",
+                bad.low, bad.high, bad.default_value
+            );
+            for label in ["task parameter name", "task parameter #0: name"] {
+                let e = check_task_param(bad.clone(), &seen, label);
+                assert_eq!(e.unwrap_err(), want);
+            }
+        }
     }
 
     fn check(table: &MapleEnvPlugin) -> Result<LoadedPlugin, HostError> {
