@@ -35,20 +35,61 @@ fn toy() -> Registry {
     r
 }
 
-fn compile(src: &str, dir: &Path, name: &str, defines: &[&str]) -> PathBuf {
-    let out = dir.join(name);
+/// What [`build_fixture`] builds.
+#[derive(Debug, Clone, Copy)]
+enum Build {
+    /// A shared library (`-shared -fPIC`).
+    Plugin,
+    /// An executable.
+    Program,
+}
+
+/// Compiles the C file `src` (relative to the repository, or absolute) with
+/// the system compiler (`$CC`, else `cc`) against the header folder `include`
+/// (relative to the repository) into `out`, with `flags` (`-D…`, `-l…`) after
+/// the output; every plugin and program of these tests is built so.
+fn build_fixture(
+    src: impl AsRef<Path>,
+    include: &str,
+    out: &Path,
+    build: Build,
+    flags: &[&str],
+) -> PathBuf {
+    let src = src.as_ref();
     let mut cmd = Command::new(std::env::var("CC").unwrap_or_else(|_| "cc".into()));
-    cmd.args(["-shared", "-fPIC", "-I"])
-        .arg(repo().join("env_plugins/abi/include"))
+    if let Build::Plugin = build {
+        cmd.args(["-shared", "-fPIC"]);
+    }
+    cmd.arg("-I")
+        .arg(repo().join(include))
         .arg(repo().join(src))
         .arg("-o")
-        .arg(&out);
-    for d in defines {
-        cmd.arg(format!("-D{d}"));
-    }
-    let st = cmd.arg("-lm").status().expect("run cc");
-    assert!(st.success(), "compiling {src} {defines:?}");
-    out
+        .arg(out)
+        .args(flags);
+    let st = cmd.status().expect("run cc");
+    assert!(
+        st.success(),
+        "compiling {} against {include} {flags:?}",
+        src.display()
+    );
+    out.to_path_buf()
+}
+
+/// What a program built against the header folder `include` prints with
+/// `printf(<args>)` (sizes and offsets of the header's structs).
+fn print_from_header(include: &str, args: &str) -> String {
+    let dir = tempfile::tempdir().unwrap();
+    let src = dir.path().join("size.c");
+    std::fs::write(
+        &src,
+        format!(
+            "#include <stdio.h>\n#include <stddef.h>\n#include \"maple_env.h\"\n\
+             int main(void) {{ printf({args}); return 0; }}\n"
+        ),
+    )
+    .unwrap();
+    let exe = build_fixture(&src, include, &dir.path().join("size"), Build::Program, &[]);
+    String::from_utf8(Command::new(&exe).output().unwrap().stdout).unwrap()
 }
 
 #[test]
@@ -230,11 +271,12 @@ fn instances_are_created_concurrently_and_moved_between_threads() {
 #[test]
 fn the_c_example_loads_and_passes() {
     let dir = tempfile::tempdir().unwrap();
-    let lib = compile(
+    let lib = build_fixture(
         "env_plugins/examples/c_point_mass/point_mass.c",
-        dir.path(),
-        "libmaple_env_c_point_mass.so",
-        &[],
+        "env_plugins/abi/include",
+        &dir.path().join("libmaple_env_c_point_mass.so"),
+        Build::Plugin,
+        &["-lm"],
     );
     let r = Registry::discover_in(None, Some(dir.path().as_os_str()), &[]).unwrap();
     let f = r.host_factory("CPointMass-v0", None, None).unwrap();
@@ -278,17 +320,13 @@ fn the_c_example_loads_and_passes() {
 fn a_1_0_plugin_still_loads_and_runs() {
     // The C example as it was under ABI 1.0, compiled against the frozen 1.0 header.
     let dir = tempfile::tempdir().unwrap();
-    let out = dir.path().join("pm10.so");
-    let st = Command::new(std::env::var("CC").unwrap_or_else(|_| "cc".into()))
-        .args(["-shared", "-fPIC", "-I"])
-        .arg(repo().join("env_plugins/fixtures/abi_1_0"))
-        .arg(repo().join("env_plugins/fixtures/abi_1_0/point_mass_1_0.c"))
-        .arg("-o")
-        .arg(&out)
-        .arg("-lm")
-        .status()
-        .unwrap();
-    assert!(st.success());
+    let out = build_fixture(
+        "env_plugins/fixtures/abi_1_0/point_mass_1_0.c",
+        "env_plugins/fixtures/abi_1_0",
+        &dir.path().join("pm10.so"),
+        Build::Plugin,
+        &["-lm"],
+    );
     let mut r = Registry::new();
     r.add_path(&out).expect("a 1.0 plugin loads");
     let p = &r.plugins()[0];
@@ -319,11 +357,12 @@ fn a_1_0_plugin_still_loads_and_runs() {
     assert!(e.contains("offers no state access"), "{e}");
     // Its episodes equal those of the 1.1 example (same MDP, defaults).
     let dir11 = tempfile::tempdir().unwrap();
-    compile(
+    build_fixture(
         "env_plugins/examples/c_point_mass/point_mass.c",
-        dir11.path(),
-        "libmaple_env_c_point_mass.so",
-        &[],
+        "env_plugins/abi/include",
+        &dir11.path().join("libmaple_env_c_point_mass.so"),
+        Build::Plugin,
+        &["-lm"],
     );
     let r11 = Registry::discover_in(None, Some(dir11.path().as_os_str()), &[]).unwrap();
     let a = episode(&mut *f.make(&[0.3, -0.4]).unwrap(), 5, &[0.2, 0.7]).0;
@@ -504,11 +543,12 @@ fn every_broken_table_is_refused_with_a_precise_message() {
         ),
     ];
     for (variant, problem) in cases {
-        let lib = compile(
+        let lib = build_fixture(
             "env_plugins/fixtures/bad_tables.c",
-            dir.path(),
-            &format!("bad_{variant}.so"),
-            &[&format!("VARIANT={variant}")],
+            "env_plugins/abi/include",
+            &dir.path().join(format!("bad_{variant}.so")),
+            Build::Plugin,
+            &[&format!("-DVARIANT={variant}"), "-lm"],
         );
         let e = Registry::load(&lib)
             .err()
@@ -531,11 +571,12 @@ fn every_broken_table_is_refused_with_a_precise_message() {
 #[test]
 fn discovery_only_takes_files_matching_the_pattern() {
     let dir = tempfile::tempdir().unwrap();
-    compile(
+    build_fixture(
         "env_plugins/fixtures/bad_tables.c",
-        dir.path(),
-        "bad_major.so",
-        &["VARIANT=WRONG_MAJOR"],
+        "env_plugins/abi/include",
+        &dir.path().join("bad_major.so"),
+        Build::Plugin,
+        &["-DVARIANT=WRONG_MAJOR", "-lm"],
     );
     std::fs::copy(
         repo().join("env_plugins/fixtures/not_a_library.so"),
@@ -558,25 +599,10 @@ fn discovery_only_takes_files_matching_the_pattern() {
 #[test]
 fn the_1_0_table_is_a_prefix_of_the_1_1_table() {
     // sizeof(MapleEnvPlugin) of the frozen 1.0 header is where the 1.1 fields start.
-    let dir = tempfile::tempdir().unwrap();
-    let src = dir.path().join("size.c");
-    std::fs::write(
-        &src,
-        "#include <stdio.h>\n#include <stddef.h>\n#include \"maple_env.h\"\n\
-         int main(void) { printf(\"%zu %zu\", sizeof(MapleEnvPlugin), offsetof(MapleEnvPlugin, last_error)); return 0; }\n",
-    )
-    .unwrap();
-    let exe = dir.path().join("size");
-    let st = Command::new(std::env::var("CC").unwrap_or_else(|_| "cc".into()))
-        .arg("-I")
-        .arg(repo().join("env_plugins/fixtures/abi_1_0"))
-        .arg(&src)
-        .arg("-o")
-        .arg(&exe)
-        .status()
-        .unwrap();
-    assert!(st.success());
-    let out = String::from_utf8(Command::new(&exe).output().unwrap().stdout).unwrap();
+    let out = print_from_header(
+        "env_plugins/fixtures/abi_1_0",
+        "\"%zu %zu\", sizeof(MapleEnvPlugin), offsetof(MapleEnvPlugin, last_error)",
+    );
     let expected = format!(
         "{} {}",
         maple_env_abi::TABLE_SIZE_1_0,
@@ -585,36 +611,16 @@ fn the_1_0_table_is_a_prefix_of_the_1_1_table() {
     assert_eq!(out, expected);
 }
 
-/// Compiles `src` against the frozen ABI 1.1 header into `dir/name` (a
-/// shared library unless `exe`).
-fn compile_1_1(src: &str, dir: &Path, name: &str, exe: bool) -> PathBuf {
-    let out = dir.join(name);
-    let mut cmd = Command::new(std::env::var("CC").unwrap_or_else(|_| "cc".into()));
-    if !exe {
-        cmd.args(["-shared", "-fPIC"]);
-    }
-    let st = cmd
-        .arg("-I")
-        .arg(repo().join("env_plugins/fixtures/abi_1_1"))
-        .arg(repo().join(src))
-        .arg("-o")
-        .arg(&out)
-        .args(["-lm", "-ldl"])
-        .status()
-        .unwrap();
-    assert!(st.success(), "compiling {src} against the 1.1 header");
-    out
-}
-
 #[test]
 fn a_1_1_plugin_still_loads_and_runs_in_a_1_2_host() {
     // The C example compiled against the frozen 1.1 header: a real 1.1 table.
     let dir = tempfile::tempdir().unwrap();
-    let lib = compile_1_1(
+    let lib = build_fixture(
         "env_plugins/examples/c_point_mass/point_mass.c",
-        dir.path(),
-        "pm11.so",
-        false,
+        "env_plugins/fixtures/abi_1_1",
+        &dir.path().join("pm11.so"),
+        Build::Plugin,
+        &["-lm", "-ldl"],
     );
     let mut r = Registry::new();
     r.add_path(&lib).expect("a 1.1 plugin loads");
@@ -645,11 +651,12 @@ fn a_1_1_host_runs_a_1_2_plugin() {
     // which renders) through the 1.1 prefix of its table: the same episode
     // and state as this 1.2 host gets.
     let dir = tempfile::tempdir().unwrap();
-    let host = compile_1_1(
+    let host = build_fixture(
         "env_plugins/fixtures/abi_1_1/host_1_1.c",
-        dir.path(),
-        "host_1_1",
-        true,
+        "env_plugins/fixtures/abi_1_1",
+        &dir.path().join("host_1_1"),
+        Build::Program,
+        &["-lm", "-ldl"],
     );
     let out = Command::new(&host)
         .arg(toy_lib())
@@ -686,25 +693,10 @@ fn a_1_1_host_runs_a_1_2_plugin() {
 
 #[test]
 fn the_1_1_table_is_a_prefix_of_the_1_2_table() {
-    let dir = tempfile::tempdir().unwrap();
-    let src = dir.path().join("size.c");
-    std::fs::write(
-        &src,
-        "#include <stdio.h>\n#include <stddef.h>\n#include \"maple_env.h\"\n\
-         int main(void) { printf(\"%zu %zu %zu\", sizeof(MapleEnvPlugin), offsetof(MapleEnvPlugin, set_state), sizeof(MapleEnvInfo)); return 0; }\n",
-    )
-    .unwrap();
-    let exe = dir.path().join("size");
-    let st = Command::new(std::env::var("CC").unwrap_or_else(|_| "cc".into()))
-        .arg("-I")
-        .arg(repo().join("env_plugins/fixtures/abi_1_1"))
-        .arg(&src)
-        .arg("-o")
-        .arg(&exe)
-        .status()
-        .unwrap();
-    assert!(st.success());
-    let out = String::from_utf8(Command::new(&exe).output().unwrap().stdout).unwrap();
+    let out = print_from_header(
+        "env_plugins/fixtures/abi_1_1",
+        "\"%zu %zu %zu\", sizeof(MapleEnvPlugin), offsetof(MapleEnvPlugin, set_state), sizeof(MapleEnvInfo)",
+    );
     let expected = format!(
         "{} {} {}",
         maple_env_abi::TABLE_SIZE_1_1,
@@ -755,18 +747,14 @@ fn the_toy_point_goal_renders_and_passes_the_render_checks() {
 /// Compiles the ABI 1.3 report fixture (`fixtures/task_report.c`) against
 /// `include` (a header folder of the repository) with `-DREPORT=<variant>`.
 fn compile_report(dir: &Path, include: &str, variant: Option<&str>) -> PathBuf {
-    let out = dir.join(format!("report_{}.so", variant.unwrap_or("good")));
-    let mut cmd = Command::new(std::env::var("CC").unwrap_or_else(|_| "cc".into()));
-    cmd.args(["-shared", "-fPIC", "-I"])
-        .arg(repo().join(include))
-        .arg(repo().join("env_plugins/fixtures/task_report.c"))
-        .arg("-o")
-        .arg(&out);
-    if let Some(v) = variant {
-        cmd.arg(format!("-DREPORT={v}"));
-    }
-    assert!(cmd.status().unwrap().success(), "compiling {variant:?}");
-    out
+    let define = variant.map(|v| format!("-DREPORT={v}"));
+    build_fixture(
+        "env_plugins/fixtures/task_report.c",
+        include,
+        &dir.join(format!("report_{}.so", variant.unwrap_or("good"))),
+        Build::Plugin,
+        &define.iter().map(String::as_str).collect::<Vec<_>>(),
+    )
 }
 
 /// Issue 24, item 6: a 1.3 plugin of opaque options says what they define;
@@ -915,17 +903,13 @@ fn issue_24_a_report_that_breaks_the_rules_is_refused_naming_the_problem() {
 #[test]
 fn issue_24_a_1_2_plugin_still_loads_and_runs_in_a_1_3_host() {
     let dir = tempfile::tempdir().unwrap();
-    let out = dir.path().join("pm12.so");
-    let st = Command::new(std::env::var("CC").unwrap_or_else(|_| "cc".into()))
-        .args(["-shared", "-fPIC", "-I"])
-        .arg(repo().join("env_plugins/fixtures/abi_1_2"))
-        .arg(repo().join("env_plugins/examples/c_point_mass/point_mass.c"))
-        .arg("-o")
-        .arg(&out)
-        .arg("-lm")
-        .status()
-        .unwrap();
-    assert!(st.success());
+    let out = build_fixture(
+        "env_plugins/examples/c_point_mass/point_mass.c",
+        "env_plugins/fixtures/abi_1_2",
+        &dir.path().join("pm12.so"),
+        Build::Plugin,
+        &["-lm"],
+    );
     let mut r = Registry::new();
     r.add_path(&out).unwrap();
     let p = &r.plugins()[0];
@@ -962,24 +946,9 @@ fn issue_24_a_1_2_plugin_still_loads_and_runs_in_a_1_3_host() {
 
 #[test]
 fn the_1_2_table_is_a_prefix_of_the_1_3_table() {
-    let dir = tempfile::tempdir().unwrap();
-    let src = dir.path().join("size.c");
-    std::fs::write(
-        &src,
-        "#include <stdio.h>\n#include \"maple_env.h\"\n\
-         int main(void) { printf(\"%zu\", sizeof(MapleEnvPlugin)); return 0; }\n",
-    )
-    .unwrap();
-    let exe = dir.path().join("size");
-    let st = Command::new(std::env::var("CC").unwrap_or_else(|_| "cc".into()))
-        .arg("-I")
-        .arg(repo().join("env_plugins/fixtures/abi_1_2"))
-        .arg(&src)
-        .arg("-o")
-        .arg(&exe)
-        .status()
-        .unwrap();
-    assert!(st.success());
-    let out = String::from_utf8(Command::new(&exe).output().unwrap().stdout).unwrap();
+    let out = print_from_header(
+        "env_plugins/fixtures/abi_1_2",
+        "\"%zu\", sizeof(MapleEnvPlugin)",
+    );
     assert_eq!(out, maple_env_abi::TABLE_SIZE_1_2.to_string());
 }
