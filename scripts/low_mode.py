@@ -14,7 +14,9 @@ checked against the data it is applied to).
 It answers, per seed: which tasks a lone TRPO run (Single: one search per task) leaves in the
 low mode, with their task parameters; how many of them each grouped cell (MAPLE-P/R) put into
 its largest group, and how many of its group runs ended in the low mode (group mean below the
-threshold); and what the one-policy cells (LSTM; NoGrouping-P/R, K = 1) score on those tasks.
+threshold); what the one-policy cells (LSTM; NoGrouping-P/R, K = 1) score on those tasks; and, from
+q2_per_task.csv when present, the unseen test tasks at the last snapshot: how many each cell leaves in
+the low mode (the scoring files record no group for a test task).
 """
 import argparse
 import collections
@@ -108,6 +110,33 @@ def main():
             })
         report["seeds"].append(seed)
 
+    # The unseen test tasks at the last snapshot (q2_per_task.csv): how many each cell leaves in the low
+    # mode, and for the grouped cells how many the classifier sends to the largest training group.
+    test = collections.defaultdict(dict)  # (method, seed) -> task -> (return, group)
+    last = {}
+    q2 = os.path.join(a.dir, "q2_per_task.csv")
+    q2rows = [r for r in csv.DictReader(open(q2))] if os.path.exists(q2) else []
+    for r in q2rows:
+        if r["split"] == "test" and r["column"] == "test_return":
+            key = (r["method"], int(r["seed"]))
+            last[key] = max(last.get(key, 0), int(r["iteration"]))
+    for r in q2rows:
+        key = (r["method"], int(r["seed"]))
+        if r["split"] == "test" and r["column"] == "test_return" and int(r["iteration"]) == last[key]:
+            test[key][int(r["task"])] = (float(r["return"]), r["group"])
+    report["test"] = []
+    for (m, s), c in sorted(test.items()):
+        row = {"method": m, "seed": s, "iteration": last[(m, s)], "tasks": len(c),
+               "mean": st.mean(v for v, _ in c.values()), "low_tasks": sum(low(v) for v, _ in c.values())}
+        train = cells.get((m, s))
+        if m.startswith("maple") and train:
+            # The scoring files record no group for a test task, so the rows cannot say which group
+            # served it; what they can say is whether this cell's largest training group ended low.
+            sizes = collections.Counter(g for _, g in train.values())
+            big = max(sizes, key=lambda g: (sizes[g], g))
+            row["largest_group_train_mean"] = st.mean(train[t][0] for t in train if train[t][1] == big)
+        report["test"].append(row)
+
     # Search runs that ended in the low mode, by kind of run (a group's mean below the threshold).
     kinds = collections.defaultdict(lambda: [0, 0])
     for c in report["cells"]:
@@ -151,6 +180,16 @@ def main():
         for o in sd["one_policy"]:
             md.append(f"  - {o['method']}: {o['on_single_low']:.0f} on Single's low tasks, {o['on_other']:.0f} on the others; "
                       f"{o['low_tasks']} tasks in the low mode.")
+    if report["test"]:
+        md += ["", "Unseen test tasks at the last snapshot (q2_per_task.csv): tasks in the low mode, and for MAPLE the "
+               "training mean of the cell's largest group (the scoring files record no group for a test task, so which "
+               "group served each test task is not in these files):", "",
+               "| method | seed | iteration | mean | low tasks | largest training group's mean |",
+               "| --- | ---: | ---: | ---: | ---: | ---: |"]
+        for t in report["test"]:
+            big = t.get("largest_group_train_mean")
+            mark = "" if big is None else f"{big:.0f}{' (low)' if low(big) else ''}"
+            md.append(f"| {t['method']} | {t['seed']} | {t['iteration']} | {t['mean']:.0f} | {t['low_tasks']} of {t['tasks']} | {mark} |")
     with open(os.path.join(out, "low_mode.md"), "w") as f:
         f.write("\n".join(md) + "\n")
     if a.json:
