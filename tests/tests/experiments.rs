@@ -564,6 +564,14 @@ fn experiment_q3_sweeps_share_test_tasks_and_a_killed_run_resumes_to_the_same_re
         if r[pc("split")] == "train" && grouped {
             assert!(r[pc("group")].parse::<usize>().is_ok(), "{r:?}");
         }
+        // Every cell here has trails: train and test rows name the group that
+        // served the task (a test task's: the classifier's choice), below K.
+        let k: usize = r[pc("k")].parse().unwrap();
+        assert!(
+            r[pc("group")].parse::<usize>().is_ok_and(|g| g < k),
+            "the group of a {} task: {r:?}",
+            r[pc("split")]
+        );
     }
     assert!(
         long[1..].iter().all(|r| !r[col("k")].is_empty()),
@@ -899,6 +907,24 @@ fn experiment_q2_scores_every_snapshot_on_the_same_test_tasks_and_reruns_as_a_no
     }
     assert_eq!(tasks.len(), 16);
     assert!(tasks.windows(2).all(|w| w[0] == w[1]));
+    // The per-task file names the group that served each test task for MAPLE
+    // (one the meta-policy has), none for the LSTM and Neighbor.
+    let per = csv_rows(&out.join("q2_per_task.csv"));
+    let pc = |name: &str| per[0].iter().position(|c| c == name).unwrap();
+    let tests: Vec<_> = per[1..]
+        .iter()
+        .filter(|r| r[pc("split")] == "test")
+        .collect();
+    assert!(!tests.is_empty());
+    for r in tests {
+        let group = &r[pc("group")];
+        if r[pc("method")].starts_with("maple") {
+            let k: usize = r[pc("k")].parse().unwrap();
+            assert!(group.parse::<usize>().is_ok_and(|g| g < k), "{r:?}");
+        } else {
+            assert!(group.is_empty(), "{r:?}");
+        }
+    }
     // The last snapshot's score is the cell's meta-policy scored by reuse on those tasks.
     let before = top_files(&out);
     let (_, stderr) = maple_ok(&strs(&q2_args(&out, &cfg, "5")));

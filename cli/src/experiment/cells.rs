@@ -72,6 +72,11 @@ pub(crate) struct TestScore {
     pub test: TestTasks,
     /// Return on each test task, in order.
     pub returns: Vec<f64>,
+    /// The group whose policy ran on each test task, in order (MAPLE: Ψ's
+    /// choice; Single/Neighbor: the nearest training task; one policy: 0).
+    /// Absent from the files of builds before it was recorded.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub groups: Vec<usize>,
     pub mean_return: f64,
     /// Env steps of the scoring (MAPLE-R's prototype episodes included).
     pub env_steps: u64,
@@ -400,6 +405,7 @@ fn score(
         test: test.clone(),
         mean_return: crate::stats::mean(&returns),
         returns,
+        groups: results.iter().map(|r| r.group).collect(),
         env_steps,
     };
     crate::text_file::write(&path, &serde_json::to_string_pretty(&s)?)?;

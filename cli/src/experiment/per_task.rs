@@ -2,7 +2,8 @@
 //! cell, task and point, training tasks (the meta-policy's final return on
 //! each, from the cell's `train_tasks.csv`, with its group) and test tasks
 //! (the return on each unseen task, from `test_score.json`, `test_curve.json`
-//! or `finetune.json`), with the task's parameters. Everything comes from
+//! or `finetune.json`; for MAPLE and NoGrouping with the group that served
+//! it), with the task's parameters. Everything comes from
 //! files in the cell folders, so a resumed experiment writes the same bytes.
 //! `maple experiment report` reads it for the confidence intervals over tasks.
 
@@ -122,7 +123,11 @@ impl PerTaskCsv {
         Ok(())
     }
 
-    /// The return of a cell on each test task at one point (`iteration`).
+    /// The return of a cell on each test task at one point (`iteration`),
+    /// with the group that served it where the method's training rows carry
+    /// groups (MAPLE and NoGrouping) and `groups` records them (cells scored
+    /// by builds before groups were recorded leave the column empty, as does
+    /// a fine-tune, which runs one policy per task).
     pub fn test(
         &mut self,
         who: &Who<'_>,
@@ -130,6 +135,7 @@ impl PerTaskCsv {
         iteration: u64,
         test: &TestTasks,
         returns: &[f64],
+        groups: &[usize],
     ) -> anyhow::Result<()> {
         anyhow::ensure!(
             returns.len() == test.tasks.len(),
@@ -137,6 +143,7 @@ impl PerTaskCsv {
             returns.len(),
             test.tasks.len()
         );
+        let grouped = who.cfg.method.uses_trails() && groups.len() == returns.len();
         for (i, (task, &ret)) in test.tasks.iter().zip(returns).enumerate() {
             anyhow::ensure!(
                 task.len() == self.params,
@@ -144,13 +151,18 @@ impl PerTaskCsv {
                 task.len(),
                 self.params
             );
+            let group = if grouped {
+                groups[i].to_string()
+            } else {
+                String::new()
+            };
             self.row(
                 who,
                 column,
                 iteration,
                 "test",
                 i,
-                "",
+                &group,
                 ret,
                 task.iter().map(f64::to_string),
             )?;

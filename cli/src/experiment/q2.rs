@@ -50,6 +50,11 @@ struct TestPoint {
     /// The run's env steps up to the snapshot.
     env_steps: u64,
     returns: Vec<f64>,
+    /// The group whose policy ran on each test task ([`TestScore::groups`]).
+    ///
+    /// [`TestScore::groups`]: super::cells::TestScore
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    groups: Vec<usize>,
     mean_return: f64,
 }
 
@@ -100,7 +105,7 @@ pub(super) fn run(a: Q2Args) -> anyhow::Result<ExitCode> {
             };
             per.train(&who, d)?;
             for q in points {
-                per.test(&who, COLUMN, q.iteration, &test, &q.returns)?;
+                per.test(&who, COLUMN, q.iteration, &test, &q.returns, &q.groups)?;
             }
         }
         all.push(curves::SeedCurve {
@@ -234,6 +239,7 @@ fn score_snapshots(
             iteration: t,
             env_steps: steps,
             returns,
+            groups: results.iter().map(|r| r.group).collect(),
             mean_return,
         });
         crate::text_file::write(&path, &serde_json::to_string_pretty(&curve)?)?;

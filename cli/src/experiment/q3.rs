@@ -147,7 +147,7 @@ pub(super) fn run(a: Q3Args) -> anyhow::Result<ExitCode> {
                 per.train(&w, d)?;
                 if let Some(t) = &d.test {
                     let last = d.curve.last().map_or(0, |p| p.0);
-                    per.test(&w, report::TEST, last, &t.test, &t.returns)?;
+                    per.test(&w, report::TEST, last, &t.test, &t.returns, &t.groups)?;
                 }
             }
             if !all.iter().any(|x| x.cell.name == r.cell.name) {

@@ -321,7 +321,7 @@ fn write_per_task(
             .map(|c| c.iter().find(|p| p.iteration == t).map(|p| p.ret))
             .collect();
         if let Some(returns) = returns {
-            per.test(who, COLUMN, t, test, &returns)?;
+            per.test(who, COLUMN, t, test, &returns, &[])?;
         }
     }
     Ok(())
