@@ -135,6 +135,15 @@ fn metric(r: &SearchResult, i: usize, name: &str) -> f64 {
         .1
 }
 
+/// `f` on a rayon pool of `threads` threads.
+fn on_threads<T: Send>(threads: usize, f: impl FnOnce() -> T + Send) -> T {
+    rayon::ThreadPoolBuilder::new()
+        .num_threads(threads)
+        .build()
+        .unwrap()
+        .install(f)
+}
+
 /// Everything in a run but the wall times.
 fn fingerprint(r: &SearchResult) -> Vec<u64> {
     let mut v: Vec<u64> = r.best_params.iter().map(|x| x.to_bits()).collect();
@@ -181,14 +190,10 @@ fn learns_to_reach_the_goal() {
 #[test]
 fn identical_with_one_and_two_threads() {
     let go = |n| {
-        rayon::ThreadPoolBuilder::new()
-            .num_threads(n)
-            .build()
-            .unwrap()
-            .install(|| {
-                let (r, t) = run(5, 3);
-                (fingerprint(&r), t.log_std().to_vec())
-            })
+        on_threads(n, || {
+            let (r, t) = run(5, 3);
+            (fingerprint(&r), t.log_std().to_vec())
+        })
     };
     let (a, b) = (go(1), go(2));
     assert_eq!(a.0, b.0);
@@ -200,34 +205,30 @@ fn identical_with_one_and_two_threads() {
 /// gives: the same policy, σ, value losses and scores, on two threads.
 #[test]
 fn value_fit_beside_the_scoring_episode_changes_nothing() {
-    rayon::ThreadPoolBuilder::new()
-        .num_threads(2)
-        .build()
-        .unwrap()
-        .install(|| {
-            let (r, t) = run(4, 8);
+    on_threads(2, || {
+        let (r, t) = run(4, 8);
 
-            let mut p = problem(mlp16(), 8);
-            let mut trpo = Trpo::new(config(), 8).unwrap();
-            trpo.init(&mut p).unwrap();
-            for (i, h) in r.history.iter().enumerate() {
-                let report = trpo.step(&mut p).unwrap();
-                p.end_iteration();
-                let score = p.score(trpo.current().unwrap(), i as u64 + 1).unwrap();
-                assert_eq!(
-                    score.map(f64::to_bits),
-                    h.current_cost.map(f64::to_bits),
-                    "score of iteration {i}"
-                );
-                let mut by_hand = report.metrics.clone();
-                let mut executor = h.metrics.clone();
-                by_hand.sort_by(|a, b| a.0.cmp(&b.0));
-                executor.sort_by(|a, b| a.0.cmp(&b.0));
-                assert_eq!(by_hand, executor, "metrics of iteration {i}");
-                assert!(h.metrics.iter().any(|(k, _)| k == "losses/value"));
-            }
-            assert_eq!(trpo.save_state().unwrap(), t.save_state().unwrap());
-        });
+        let mut p = problem(mlp16(), 8);
+        let mut trpo = Trpo::new(config(), 8).unwrap();
+        trpo.init(&mut p).unwrap();
+        for (i, h) in r.history.iter().enumerate() {
+            let report = trpo.step(&mut p).unwrap();
+            p.end_iteration();
+            let score = p.score(trpo.current().unwrap(), i as u64 + 1).unwrap();
+            assert_eq!(
+                score.map(f64::to_bits),
+                h.current_cost.map(f64::to_bits),
+                "score of iteration {i}"
+            );
+            let mut by_hand = report.metrics.clone();
+            let mut executor = h.metrics.clone();
+            by_hand.sort_by(|a, b| a.0.cmp(&b.0));
+            executor.sort_by(|a, b| a.0.cmp(&b.0));
+            assert_eq!(by_hand, executor, "metrics of iteration {i}");
+            assert!(h.metrics.iter().any(|(k, _)| k == "losses/value"));
+        }
+        assert_eq!(trpo.save_state().unwrap(), t.save_state().unwrap());
+    });
 }
 
 /// One task, `n_envs` parallel episode slots.
@@ -254,14 +255,10 @@ fn single_task_problem(n_envs: usize) -> PolicyProblem {
 #[test]
 fn single_task_batch_runs_n_envs_episodes_per_round_on_any_thread_count() {
     let sample = |threads: usize, n_envs: usize| {
-        rayon::ThreadPoolBuilder::new()
-            .num_threads(threads)
-            .build()
-            .unwrap()
-            .install(|| {
-                let mut p = single_task_problem(n_envs);
-                p.sample(&[0.1, 0.0], &[0.0], 50)
-            })
+        on_threads(threads, || {
+            let mut p = single_task_problem(n_envs);
+            p.sample(&[0.1, 0.0], &[0.0], 50)
+        })
     };
     // 20-step episodes, 50 steps asked: rounds of 2 give 2 rounds (80 steps);
     // rounds of 1 stop after 3 episodes; rounds of 3 after one round.
@@ -422,13 +419,7 @@ fn lstm_policy_learns_by_backpropagation_through_time() {
 
 #[test]
 fn lstm_runs_are_identical_with_one_and_two_threads_and_resume_exactly() {
-    let go = |n| {
-        rayon::ThreadPoolBuilder::new()
-            .num_threads(n)
-            .build()
-            .unwrap()
-            .install(|| fingerprint(&run_lstm(4, 3).0))
-    };
+    let go = |n| on_threads(n, || fingerprint(&run_lstm(4, 3).0));
     assert_eq!(go(1), go(2));
 
     let (full, full_trpo) = run_lstm(4, 6);
@@ -471,17 +462,13 @@ fn sub_sampled_policy_step_learns_with_other_numbers() {
         ..config()
     };
     let go = |threads: usize, c: TrpoConfig| {
-        rayon::ThreadPoolBuilder::new()
-            .num_threads(threads)
-            .build()
-            .unwrap()
-            .install(|| {
-                let mut p = problem(mlp16(), 1);
-                let mut trpo = Trpo::new(c, 1).unwrap();
-                Executor::new(Budget::iterations(30))
-                    .optimize(&mut trpo, &mut p)
-                    .unwrap()
-            })
+        on_threads(threads, || {
+            let mut p = problem(mlp16(), 1);
+            let mut trpo = Trpo::new(c, 1).unwrap();
+            Executor::new(Budget::iterations(30))
+                .optimize(&mut trpo, &mut p)
+                .unwrap()
+        })
     };
     let r = go(2, sub.clone());
     let returns: Vec<f64> = (0..r.history.len())
