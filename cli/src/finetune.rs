@@ -89,7 +89,7 @@ pub(crate) fn finetune_one(
     let backend = if fresh {
         backend.clone()
     } else {
-        backend.warm_started(&start.policy.params, problem.param_bound)
+        backend.warm_started(&start.policy, problem.param_bound)
     };
     let make = |s: u64, budget: &Budget| backend.for_budget(budget).make(s);
     Ok(finetune::finetune(
@@ -183,6 +183,11 @@ pub fn run(a: FinetuneArgs) -> anyhow::Result<ExitCode> {
         Start::Meta => meta.method.reuse_name().to_string(),
         Start::None => "none".into(),
     };
+    if a.start == Start::Meta
+        && let Some(note) = starts.first().and_then(|s| backend.warm_note(&s.policy))
+    {
+        eprintln!("note: {note}");
+    }
     let mut curves = Vec::with_capacity(tasks.len());
     for (i, (task, start)) in tasks.iter().zip(&starts).enumerate() {
         let curve = pool

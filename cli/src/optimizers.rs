@@ -3,6 +3,7 @@
 //! [`BackendConfig`]; no other file matches on backend names.
 
 use maple_cmaes::{CmaEs, CmaEsConfig};
+use maple_core::policy::TrainedPolicy;
 use maple_core::search::{Budget, Optimizer, SearchError};
 use maple_racos::{Racos, RacosConfig};
 use maple_trpo::{Trpo, TrpoConfig};
@@ -112,15 +113,17 @@ impl BackendConfig {
         }
     }
 
-    /// The settings for a search that starts from `params` (fine-tuning):
-    /// TRPO through `initial`; RACOS with the problem's initial point (the
+    /// The settings for a search that starts from `start` (fine-tuning):
+    /// TRPO through `initial`, exploring with the policy's trained log σ
+    /// (`initial_log_std`) when it has one, else `log_std_init`; RACOS with the problem's initial point (the
     /// warm start) forced among its first samples; CMA-ES, whose mean starts
     /// at the problem's initial point (the warm start), with the smaller step
     /// [`WARM_START_SIGMA0`] · `param_bound` unless `[cmaes] sigma0` is set.
-    pub fn warm_started(&self, params: &[f64], param_bound: f64) -> BackendConfig {
+    pub fn warm_started(&self, start: &TrainedPolicy, param_bound: f64) -> BackendConfig {
         match self {
             Self::Trpo(c) => Self::Trpo(TrpoConfig {
-                initial: Some(params.to_vec()),
+                initial: Some(start.params.clone()),
+                initial_log_std: start.log_std.clone(),
                 ..c.clone()
             }),
             Self::Racos(c) => Self::Racos(c.clone().with_initial_point(true)),
@@ -128,6 +131,19 @@ impl BackendConfig {
                 sigma0: self.warm_sigma0(param_bound),
                 ..c.clone()
             }),
+        }
+    }
+
+    /// What a user should know of a warm start from `start` with these
+    /// settings: TRPO on a policy stored without its trained σ (a file from
+    /// before maple kept it) explores from `log_std_init` instead.
+    pub fn warm_note(&self, start: &TrainedPolicy) -> Option<String> {
+        match self {
+            Self::Trpo(c) if start.log_std.is_none() => Some(format!(
+                "the meta-policy keeps no trained exploration σ (written before maple kept it): TRPO explores from σ = exp(log_std_init) = {:.3}",
+                c.log_std_init.exp()
+            )),
+            _ => None,
         }
     }
 
@@ -176,9 +192,21 @@ mod tests {
         assert_eq!(cma.for_budget(&Budget::iterations(2)), cma);
     }
 
+    /// A linear 1-obs, 1-action policy (3 parameters), with `log_std` if given.
+    fn start(log_std: Option<Vec<f64>>) -> TrainedPolicy {
+        use maple_core::policy::{ObsNormalizer, Policy, PolicyArch};
+        let policy = Policy::new(PolicyArch::Linear, 1, 1, 1);
+        TrainedPolicy {
+            params: vec![0.5; policy.n_params()],
+            normalizer: ObsNormalizer::new(1, false),
+            policy,
+            log_std,
+        }
+    }
+
     #[test]
     fn a_warm_started_cma_es_takes_the_smaller_step_unless_the_user_set_one() {
-        let warm = |c: CmaEsConfig| match BackendConfig::Cmaes(c).warm_started(&[0.5; 3], 2.0) {
+        let warm = |c: CmaEsConfig| match BackendConfig::Cmaes(c).warm_started(&start(None), 2.0) {
             BackendConfig::Cmaes(c) => c.sigma0,
             _ => unreachable!(),
         };
@@ -186,12 +214,27 @@ mod tests {
         let own = CmaEsConfig::default().with_sigma0(0.7).unwrap();
         assert_eq!(warm(own), Some(0.7));
         // TRPO starts from the parameters, RACOS samples them first.
+        let trpo = |s: &TrainedPolicy| match BackendConfig::Trpo(TrpoConfig::default())
+            .warm_started(s, 2.0)
+        {
+            BackendConfig::Trpo(t) => t,
+            _ => unreachable!(),
+        };
+        let t = trpo(&start(None));
+        assert_eq!(t.initial, Some(vec![0.5; 3]));
+        // Without a trained σ (a file from before it was kept): log_std_init.
+        assert_eq!(t.initial_log_std, None);
+    }
+
+    #[test]
+    fn a_warm_started_trpo_explores_with_the_trained_sigma() {
+        let s = start(Some(vec![-0.79]));
         let BackendConfig::Trpo(t) =
-            BackendConfig::Trpo(TrpoConfig::default()).warm_started(&[0.5; 3], 2.0)
+            BackendConfig::Trpo(TrpoConfig::default()).warm_started(&s, 2.0)
         else {
             unreachable!()
         };
-        assert_eq!(t.initial, Some(vec![0.5; 3]));
+        assert_eq!(t.initial_log_std, Some(vec![-0.79]));
     }
 
     #[test]

@@ -1259,6 +1259,104 @@ fn maple_finetune_logs_every_iteration_from_the_warm_start_on_each_task() {
     assert!(stderr.contains("--test-tasks"), "{stderr}");
 }
 
+/// A TRPO-trained meta-policy keeps each sub-policy's trained exploration σ
+/// (the one its search logged last), so a TRPO fine-tune continues from it;
+/// a meta-policy without one (CMA-ES's) fine-tuned with TRPO says that it
+/// explores from `log_std_init` instead.
+#[test]
+fn a_trpo_meta_policy_keeps_its_trained_sigma_for_fine_tuning() {
+    let tmp = temp_dir();
+    let run_dir = tmp.path().join("run");
+    let cfg = config(tmp.path());
+    maple_ok(&[
+        "train",
+        "--env",
+        "PointGoal-v0",
+        "--method",
+        "maple-p",
+        "--optimizer",
+        "trpo",
+        "--train-tasks",
+        "4",
+        "--iterations",
+        "3",
+        "--config",
+        &cfg,
+        "--out",
+        run_dir.to_str().unwrap(),
+    ]);
+    // The last `policy/std` each group search logged.
+    let mut last_std = std::collections::BTreeMap::new();
+    for line in read(&run_dir.join("log.jsonl")).lines() {
+        let l: Value = serde_json::from_str(line).unwrap();
+        let run = l["run"].as_str().unwrap().to_string();
+        for m in l["metrics"].as_array().unwrap() {
+            if m[0] == "policy/std" && run.starts_with("group-") {
+                last_std.insert(run.clone(), m[1].as_f64().unwrap());
+            }
+        }
+    }
+    let meta = payload(&run_dir.join("meta_policy.json"));
+    let policies = meta["policies"].as_array().unwrap();
+    assert_eq!(policies.len(), last_std.len());
+    for (p, (label, std)) in policies.iter().zip(&last_std) {
+        let ls: Vec<f64> = p["log_std"]
+            .as_array()
+            .unwrap_or_else(|| panic!("{label} kept no log_std"))
+            .iter()
+            .map(|v| v.as_f64().unwrap())
+            .collect();
+        assert_eq!(ls.len(), 2, "one per action of PointGoal");
+        let mean = ls.iter().map(|v| v.exp()).sum::<f64>() / ls.len() as f64;
+        assert!((mean - std).abs() < 1e-12, "{label}: {mean} vs {std}");
+        assert!(ls.iter().any(|v| *v != 0.0), "{label}: σ never moved");
+    }
+    let finetune = |run: &Path| {
+        maple_ok(&[
+            "finetune",
+            "--run",
+            run.to_str().unwrap(),
+            "--test-tasks",
+            "1",
+            "--optimizer",
+            "trpo",
+            "--iterations",
+            "1",
+        ])
+        .1
+    };
+    let stderr = finetune(&run_dir);
+    assert!(!stderr.contains("no trained exploration"), "{stderr}");
+    let cmaes_dir = tmp.path().join("cmaes");
+    maple_ok(&[
+        "train",
+        "--env",
+        "PointGoal-v0",
+        "--method",
+        "maple-p",
+        "--optimizer",
+        "cmaes",
+        "--train-tasks",
+        "4",
+        "--iterations",
+        "2",
+        "--config",
+        &cfg,
+        "--out",
+        cmaes_dir.to_str().unwrap(),
+    ]);
+    assert!(
+        payload(&cmaes_dir.join("meta_policy.json"))["policies"][0]
+            .get("log_std")
+            .is_none()
+    );
+    let stderr = finetune(&cmaes_dir);
+    assert!(
+        stderr.contains("keeps no trained exploration σ") && stderr.contains("1.000"),
+        "{stderr}"
+    );
+}
+
 /// A long CSV of constructed rows: (experiment, method, seed, iteration,
 /// return, column, N, m, K).
 type Constructed<'a> = (&'a str, &'a str, u64, u64, f64, &'a str, u64, u64, &'a str);

@@ -56,6 +56,12 @@ struct Finetunes {
     /// starts had their own σ₀ and is fine-tuned again, not read back.
     #[serde(default)]
     warm_sigma0: Option<f64>,
+    /// The fine-tunes from the meta-policy explore with its policies' trained
+    /// log σ (TRPO, a meta-policy that keeps them); false: with `log_std_init`
+    /// (σ 1), as in every file from before they were kept, which is read back
+    /// only for a meta-policy that keeps none either.
+    #[serde(default)]
+    trained_std: bool,
     /// One curve per test task, in order (the first `curves.len()` tasks done).
     curves: Vec<Vec<FinetunePoint>>,
 }
@@ -235,6 +241,14 @@ fn finetune_cell(
         Start::Meta => resolved.backend.warm_sigma0(cfg.problem.param_bound),
         Start::None => None,
     };
+    let meta = match start {
+        Start::Meta => Some(MetaPolicy::load(&dir.join("meta_policy.json"))?),
+        Start::None => None,
+    };
+    // Only TRPO trains a σ, and the cell's fine-tunes use the cell's optimizer.
+    let trained_std = meta
+        .as_ref()
+        .is_some_and(|m| m.policies.iter().all(|p| p.log_std.is_some()));
     let mut done = std::fs::read_to_string(&path)
         .ok()
         .and_then(|t| serde_json::from_str::<Finetunes>(&t).ok())
@@ -243,12 +257,14 @@ fn finetune_cell(
                 && f.optimizer == optimizer
                 && f.iterations == iterations
                 && f.warm_sigma0 == warm_sigma0
+                && f.trained_std == trained_std
         })
         .unwrap_or(Finetunes {
             test: test.clone(),
             optimizer,
             iterations,
             warm_sigma0,
+            trained_std,
             curves: Vec::new(),
         });
     if done.curves.len() >= test.tasks.len() {
@@ -256,11 +272,14 @@ fn finetune_cell(
         eprintln!("{tag}: fine-tuned earlier, read back");
         return Ok(done.curves);
     }
+    if let Some(note) = meta
+        .as_ref()
+        .and_then(|m| m.policies.first())
+        .and_then(|p| resolved.backend.warm_note(p))
+    {
+        eprintln!("{tag}: note: {note}");
+    }
     let factory = cfg.factory(registry)?;
-    let meta = match start {
-        Start::Meta => Some(MetaPolicy::load(&dir.join("meta_policy.json"))?),
-        Start::None => None,
-    };
     let warm: Vec<WarmStart> = match &meta {
         Some(m) => pool.install(|| warm_starts(m.clone(), &factory, &test.tasks, test.seed))?,
         None => (0..test.tasks.len())

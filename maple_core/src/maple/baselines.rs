@@ -129,5 +129,6 @@ pub fn untrained(factory: &Arc<dyn EnvFactory>, arch: &PolicyArch, run_seed: u64
         normalizer: ObsNormalizer::new(policy.obs_dim, false),
         policy,
         params,
+        log_std: None,
     }
 }

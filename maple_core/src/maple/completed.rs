@@ -64,6 +64,7 @@ impl Observer for SnapshotKeeper<'_> {
                 policy: self.policy.clone(),
                 params,
                 normalizer,
+                log_std: optimizer.exploration_log_std().map(<[f64]>::to_vec),
             },
         });
         Ok(())

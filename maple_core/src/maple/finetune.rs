@@ -91,6 +91,7 @@ pub fn fresh_start(
             normalizer: ObsNormalizer::new(policy.obs_dim, normalize_obs),
             policy,
             params,
+            log_std: None,
         },
         feature: Vec::new(),
     }

@@ -398,6 +398,7 @@ mod tests {
                 params: vec![0.1; policy.n_params()],
                 normalizer: ObsNormalizer::new(2, true),
                 policy,
+                log_std: None,
             }],
             prototypes: vec![],
             eval_episodes: 1,

@@ -300,6 +300,7 @@ mod tests {
             params: vec![0.0; policy.n_params()],
             normalizer: ObsNormalizer::new(2, false),
             policy,
+            log_std: None,
         };
         MetaPolicy {
             method,

@@ -57,6 +57,7 @@ pub fn starting_policy(
         policy: problem.policy_ref().clone(),
         normalizer: problem.normalizer().clone(),
         params,
+        log_std: probe.exploration_log_std().map(<[f64]>::to_vec),
     })
 }
 
@@ -572,6 +573,8 @@ impl Batch<'_, '_> {
                 // of its evaluation, not the one the search ended with.
                 normalizer: problem.deployed_normalizer(&result.best_params).clone(),
                 params: result.best_params,
+                // TRPO's deployed solution is its current policy, whose σ this is.
+                log_std: optimizer.exploration_log_std().map(<[f64]>::to_vec),
             },
             history: result.history,
             counts: result.counts,

@@ -11,6 +11,14 @@ pub struct TrainedPolicy {
     pub policy: Policy,
     pub params: Vec<f64>,
     pub normalizer: ObsNormalizer,
+    /// log σ per action of the Gaussian exploration the policy was trained
+    /// with (TRPO's, [`crate::search::Optimizer::exploration_log_std`]), so a
+    /// fine-tune explores from where training left it (as a saved sb3 policy
+    /// keeps its `log_std`) instead of restarting at σ = 1. `None` for a
+    /// deterministic search (CMA-ES, RACOS), an untrained policy, and files
+    /// written before it was kept; running the policy never reads it.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub log_std: Option<Vec<f64>>,
 }
 
 /// Largest size of any one dimension (observation, feature, action, layer)
@@ -48,6 +56,15 @@ impl TrainedPolicy {
         net.check_params(&p.params).map_err(|e| e.to_string())?;
         if p.params.iter().any(|v| !v.is_finite()) {
             return Err("a parameter is not finite".into());
+        }
+        if let Some(ls) = &p.log_std
+            && (ls.len() != net.act_dim || ls.iter().any(|v| !v.is_finite()))
+        {
+            return Err(format!(
+                "its exploration log σ has {} values for {} actions, or one is not finite",
+                ls.len(),
+                net.act_dim
+            ));
         }
         if p.normalizer.consistent_dim() != Some(net.obs_dim) {
             return Err(format!(

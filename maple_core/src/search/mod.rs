@@ -192,6 +192,13 @@ pub trait Optimizer: Send {
     fn current(&self) -> Option<&[f64]> {
         self.solution().map(|(p, _)| p)
     }
+    /// log σ per action of the Gaussian exploration the current policy is
+    /// sampled with (TRPO's state-independent σ), kept with the trained policy
+    /// so that a warm start continues from it. `None` (default) for a method
+    /// that explores in parameter space (CMA-ES, RACOS) or before `init`.
+    fn exploration_log_std(&self) -> Option<&[f64]> {
+        None
+    }
     /// The full internal state (for checkpoints), including the RNG.
     fn save_state(&self) -> Result<serde_json::Value, SearchError>;
     /// Restore a state written by [`Optimizer::save_state`].

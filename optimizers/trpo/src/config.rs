@@ -79,6 +79,11 @@ pub struct TrpoConfig {
     /// `n_params`). `None` (default): orthogonal init on the first iteration,
     /// ignoring the problem's initial point.
     pub initial: Option<Vec<f64>>,
+    /// Warm start: initial log σ per action (the trained policy's, which a
+    /// fine-tune continues from). `None` (default): `log_std_init` for every
+    /// action. Not written when `None`, so run folders read as before.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub initial_log_std: Option<Vec<f64>>,
 }
 
 impl Default for TrpoConfig {
@@ -107,6 +112,7 @@ impl Default for TrpoConfig {
             policy_head_gain: 0.01,
             value_head_gain: 1.0,
             initial: None,
+            initial_log_std: None,
         }
     }
 }
@@ -140,6 +146,8 @@ pub enum TrpoConfigError {
     ValueHidden(Vec<usize>),
     #[error("`initial` has a non-finite value at {0}")]
     NonFiniteInitial(usize),
+    #[error("`initial_log_std` has {1} at {0}: a log σ must be in [-20, 20]")]
+    InitialLogStd(usize, f64),
 }
 
 impl From<TrpoConfigError> for SearchError {
@@ -303,6 +311,11 @@ impl TrpoConfig {
             && let Some(i) = p.iter().position(|v| !v.is_finite())
         {
             return Err(TrpoConfigError::NonFiniteInitial(i));
+        }
+        if let Some(ls) = &self.initial_log_std
+            && let Some(i) = ls.iter().position(|v| !(-20.0..=20.0).contains(v))
+        {
+            return Err(TrpoConfigError::InitialLogStd(i, ls[i]));
         }
         Ok(())
     }

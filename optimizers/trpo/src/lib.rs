@@ -426,6 +426,20 @@ impl Trpo {
                 }
             }
         };
+        let log_std = match &c.initial_log_std {
+            None => vec![c.log_std_init; policy.act_dim],
+            Some(ls) if ls.len() == policy.act_dim => ls.clone(),
+            Some(ls) => {
+                return Err(SearchError::Config {
+                    optimizer: "trpo",
+                    message: format!(
+                        "`initial_log_std` has {} values, the policy {} actions",
+                        ls.len(),
+                        policy.act_dim
+                    ),
+                });
+            }
+        };
         let value_mlp = Mlp::new(policy.input_dim(), &c.value_hidden, 1);
         let vf = Net::new(&value_mlp);
         let mut rng = seed::rng(self.seed, "trpo/value-init", 0);
@@ -435,7 +449,7 @@ impl Trpo {
             policy_sizes: sizes,
             lstm_hidden,
             params,
-            log_std: vec![c.log_std_init; policy.act_dim],
+            log_std,
             value_sizes: value_mlp.sizes,
             adam: Adam::new(vf.n_params()),
             value_params,
@@ -589,6 +603,12 @@ impl Optimizer for Trpo {
     /// of a fine-tuning curve. After any iteration it is `solution`'s.
     fn current(&self) -> Option<&[f64]> {
         self.state.as_ref().map(|st| st.params.as_slice())
+    }
+
+    /// The state-independent log σ, also after `init` (`log_std_init` or the
+    /// warm start's): kept with the trained policy for a later fine-tune.
+    fn exploration_log_std(&self) -> Option<&[f64]> {
+        self.state.as_ref().map(|st| st.log_std.as_slice())
     }
 
     fn save_state(&self) -> Result<serde_json::Value, SearchError> {

@@ -340,6 +340,52 @@ fn warm_start_uses_the_given_parameters() {
     assert!(matches!(trpo.init(&mut p), Err(SearchError::Config { .. })));
 }
 
+/// A fine-tune continues from the trained σ: the first batch is sampled with
+/// `initial_log_std`, not `log_std_init` (σ 1), and the optimizer reports the
+/// σ it explores with so the trained policy can keep it.
+#[test]
+fn warm_start_explores_with_the_given_log_std() {
+    let mut p = problem(PolicyArch::Linear, 5);
+    let cfg = TrpoConfig {
+        initial: Some(vec![-0.3, 0.2, 0.1]),
+        initial_log_std: Some(vec![-0.8]),
+        target_kl: 1e-12, // σ stays where it started
+        ..config()
+    };
+    let mut trpo = Trpo::new(cfg, 5).unwrap();
+    trpo.init(&mut p).unwrap();
+    assert_eq!(trpo.exploration_log_std(), Some(&[-0.8][..]));
+    let report = trpo.next_iter(&mut p).unwrap();
+    let std = report
+        .metrics
+        .iter()
+        .find(|(k, _)| k == "policy/std")
+        .unwrap()
+        .1;
+    assert!((std - (-0.8f64).exp()).abs() < 1e-3, "{std}");
+    assert_eq!(trpo.exploration_log_std(), Some(trpo.log_std()));
+
+    // Without it, log_std_init; a length other than the actions' is refused
+    // at init, a value out of range at construction, naming the key.
+    let mut fresh = Trpo::new(config(), 5).unwrap();
+    fresh.init(&mut p).unwrap();
+    assert_eq!(fresh.exploration_log_std(), Some(&[0.0][..]));
+    let two = TrpoConfig {
+        initial_log_std: Some(vec![0.0; 2]),
+        ..config()
+    };
+    let err = Trpo::new(two, 5).unwrap().init(&mut p).unwrap_err();
+    assert!(err.to_string().contains("initial_log_std"), "{err}");
+    let far = TrpoConfig {
+        initial_log_std: Some(vec![f64::NAN]),
+        ..config()
+    };
+    let Err(err) = Trpo::new(far, 5) else {
+        panic!("a NaN log σ was accepted")
+    };
+    assert!(err.to_string().contains("initial_log_std"), "{err}");
+}
+
 #[test]
 fn refuses_problems_without_trajectories() {
     struct BlackBoxOnly;
