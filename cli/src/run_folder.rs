@@ -112,10 +112,13 @@ enum Marker {
     /// `maple train`'s: a `config.json` that reads as a maple run config
     /// (written first by every start).
     RunConfig,
-    /// `maple experiment report`'s: its `claims.json` with this key.
+    /// `maple experiment report`'s: its `claims.json` with this key, read
+    /// up to `max_bytes` (the file is the report itself and grows with the
+    /// claims: 94 KB for two envs of the campaign).
     JsonKey {
         file: &'static str,
         key: &'static str,
+        max_bytes: u64,
     },
     /// [`MARKER_FILE`] naming the command, written before the command's
     /// first file. Folders written before the marker existed are
@@ -189,6 +192,7 @@ pub(crate) const REPORT: Owner = Owner {
     marker: Marker::JsonKey {
         file: "claims.json",
         key: REPORT_KEY,
+        max_bytes: 1 << 26,
     },
 };
 
@@ -217,9 +221,20 @@ fn is_run_folder(dir: &Path) -> Result<(), String> {
 
 /// The value of `key` in the JSON object `path`, if it reads as one (capped).
 fn json_key(path: &Path, key: &str) -> Option<serde_json::Value> {
-    let bytes = maple_core::artifact::read_capped(path, MAX_MARKER_BYTES, "a marker").ok()?;
-    let v: serde_json::Value = serde_json::from_slice(&bytes).ok()?;
-    v.get(key).cloned()
+    json_key_capped(path, key, MAX_MARKER_BYTES).ok().flatten()
+}
+
+/// The value of `key` in the JSON object `path` of at most `max_bytes`;
+/// `Err` names why the file cannot be read (too large, unreadable).
+fn json_key_capped(
+    path: &Path,
+    key: &str,
+    max_bytes: u64,
+) -> Result<Option<serde_json::Value>, String> {
+    let bytes = maple_core::artifact::read_capped(path, max_bytes, "a marker")
+        .map_err(|e| e.to_string())?;
+    let v: Option<serde_json::Value> = serde_json::from_slice(&bytes).ok();
+    Ok(v.and_then(|v| v.get(key).cloned()))
 }
 
 impl Owner {
@@ -227,10 +242,18 @@ impl Owner {
     fn owns(&self, dir: &Path) -> Result<(), String> {
         match &self.marker {
             Marker::RunConfig => is_run_folder(dir),
-            Marker::JsonKey { file, key } => match json_key(&dir.join(file), key) {
-                Some(_) => Ok(()),
-                None => Err(format!("it holds no {file} of {}", self.command)),
-            },
+            Marker::JsonKey {
+                file,
+                key,
+                max_bytes,
+            } => {
+                let path = dir.join(file);
+                match json_key_capped(&path, key, *max_bytes) {
+                    Ok(Some(_)) => Ok(()),
+                    Err(e) if path.exists() => Err(format!("its {file} cannot be read ({e})")),
+                    _ => Err(format!("it holds no {file} of {}", self.command)),
+                }
+            }
             Marker::File {
                 also_run_folders,
                 legacy,
@@ -985,5 +1008,26 @@ mod tests {
         let svg = std::fs::read_to_string(dir.path().join("groups.svg")).unwrap();
         let legend = |g: &str| svg.contains(&format!("\n{g}\n</text>"));
         assert!(legend("group 0") && legend("group 1") && !legend("group 2"));
+    }
+
+    /// A report's own `claims.json` marks its folder however many claims it
+    /// holds: the campaign's grew past the 64 KiB of other markers and the
+    /// next report refused the folder, saying it held no claims.json.
+    #[test]
+    fn a_large_report_folder_is_still_the_reports() {
+        let dir = tempfile::tempdir().unwrap();
+        let rows: Vec<String> = (0..10_000).map(|i| format!("row {i}")).collect();
+        let text = serde_json::json!({ REPORT_KEY: 1, "rows": rows }).to_string();
+        assert!(text.len() as u64 > MAX_MARKER_BYTES);
+        std::fs::write(dir.path().join("claims.json"), &text).unwrap();
+        assert_eq!(REPORT.owns(dir.path()), Ok(()));
+        // A claims.json that is not the report's, and one too large, are named.
+        std::fs::write(dir.path().join("claims.json"), "{\"rows\": []}").unwrap();
+        let err = REPORT.owns(dir.path()).unwrap_err();
+        assert!(err.contains("holds no claims.json"), "{err}");
+        let f = std::fs::File::create(dir.path().join("claims.json")).unwrap();
+        f.set_len((1 << 26) + 1).unwrap();
+        let err = REPORT.owns(dir.path()).unwrap_err();
+        assert!(err.contains("cannot be read"), "{err}");
     }
 }
