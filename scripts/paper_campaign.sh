@@ -138,11 +138,18 @@ dfo_step() {
 
 # The claims table over every experiment folder copied to docs so far (`maple experiment report`,
 # docs/REPORT.md): written after each experiment, so it is never older than the cells.
+# Written into a new folder, then moved over the old one: the campaign's build refuses a report
+# folder whose claims.json is over 64 KiB as "not an earlier report's" (fixed on main in session 15).
 claims() {
   local dirs=("$DOCS"/*-*/)
   [ -d "${dirs[0]}" ] || return 0
-  "$BIN/maple" experiment report "${dirs[@]}" --out "$DOCS/claims" > /dev/null 2>> "$RUNS/campaign.stderr" \
-    || log "claims table FAILED"
+  local tmp="$RUNS/claims.new"
+  rm -rf "$tmp"
+  if "$BIN/maple" experiment report "${dirs[@]}" --out "$tmp" > /dev/null 2>> "$RUNS/campaign.stderr"; then
+    rm -rf "$DOCS/claims" && mv "$tmp" "$DOCS/claims"
+  else
+    log "claims table FAILED"
+  fi
 }
 
 step() {
