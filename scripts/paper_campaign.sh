@@ -163,8 +163,10 @@ step() {
     wk23) env_step Walker2d-v5 1,2,3 ;;
     # The paper's Figures 5-6: depth N and training tasks m on HalfCheetah (the base N 2, m 40
     # cells are read back from hc23), and the task sweep again at T = 200 in a folder of its own.
-    hcdepth) exp q3 HalfCheetah-v5 trpo 1,2,3 --sweeps depth --depths 1,2,4,8 ;;
-    hctasks) exp q3 HalfCheetah-v5 trpo 1,2,3 --sweeps tasks --task-counts 5,10,20,40 ;;
+    # q3.csv holds the sweeps of the command that wrote it, so each step names the sweeps already
+    # run too (their cells are read back): a depth-only q3 would drop the grouping rows.
+    hcdepth) exp q3 HalfCheetah-v5 trpo 1,2,3 --sweeps grouping,depth --depths 1,2,4,8 ;;
+    hctasks) exp q3 HalfCheetah-v5 trpo 1,2,3 --sweeps grouping,depth,tasks --depths 1,2,4,8 --task-counts 5,10,20,40 ;;
     hctasks200) SUFFIX=-t200 exp q3 HalfCheetah-v5 trpo 1,2,3 --sweeps tasks --task-counts 5,10,20,40 --iterations 200 ;;
     ant1) exp q2 Ant-v5 trpo 1 --snapshot-every 10 && exp q1 Ant-v5 trpo 1 ;;
     hum1) exp q2 Humanoid-v5 trpo 1 --snapshot-every 10 && exp q1 Humanoid-v5 trpo 1 ;;
