@@ -115,8 +115,9 @@ impl BackendConfig {
 
     /// The settings for a search that starts from `start` (fine-tuning):
     /// TRPO through `initial`, exploring with the policy's trained log σ
-    /// (`initial_log_std`) when it has one, else `log_std_init`; RACOS with the problem's initial point (the
-    /// warm start) forced among its first samples; CMA-ES, whose mean starts
+    /// (`initial_log_std`) when it has one, else `log_std_init`; RACOS with
+    /// the problem's initial point (the warm start) forced among its first
+    /// samples; CMA-ES, whose mean starts
     /// at the problem's initial point (the warm start), with the smaller step
     /// [`WARM_START_SIGMA0`] · `param_bound` unless `[cmaes] sigma0` is set.
     pub fn warm_started(&self, start: &TrainedPolicy, param_bound: f64) -> BackendConfig {
