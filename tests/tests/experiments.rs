@@ -492,6 +492,10 @@ fn experiment_q3_sweeps_share_test_tasks_and_a_killed_run_resumes_to_the_same_re
         for text in ["racos: train", "racos: test", "maple-p", "maple-r"] {
             assert!(svg.lines().any(|l| l.trim() == text), "{f} lacks {text}");
         }
+        // The LSTM is in the task sweep (the paper's "more tasks help MAPLE
+        // and the LSTM"), not in the depth sweep (it has no trails).
+        let lstm = svg.lines().any(|l| l.trim() == "lstm");
+        assert_eq!(lstm, f == "q3_tasks.svg", "{f}: the LSTM's line");
         assert!(
             !svg.contains("maple-p test"),
             "{f}: a series per method and value"
@@ -506,8 +510,8 @@ fn experiment_q3_sweeps_share_test_tasks_and_a_killed_run_resumes_to_the_same_re
             .filter(|r| r[col("experiment")] == exp && r[col("column")] == column)
             .count()
     };
-    // depth: 2 N × maple-p/r; grouping: 4 methods; tasks: 2 m × maple-p/r.
-    for (exp, n) in [("q3-depth", 4), ("q3-grouping", 4), ("q3-tasks", 4)] {
+    // depth: 2 N × maple-p/r; grouping: 4 methods; tasks: 2 m × maple-p/r and the LSTM.
+    for (exp, n) in [("q3-depth", 4), ("q3-grouping", 4), ("q3-tasks", 6)] {
         assert_eq!(count(exp, "train_return"), n, "{exp}");
         assert_eq!(count(exp, "test_return"), n, "{exp}");
     }
@@ -524,13 +528,14 @@ fn experiment_q3_sweeps_share_test_tasks_and_a_killed_run_resumes_to_the_same_re
     };
     assert_eq!(sweep_values("q3-depth", "depth"), ["1", "2"]);
     assert_eq!(sweep_values("q3-tasks", "train_tasks"), ["2", "4"]);
-    // Shared cells ran once: N=2, m=4 maple-p/r serve all three sweeps.
+    // Shared cells ran once: N=2, m=4 maple-p/r serve all three sweeps;
+    // the LSTM at m = 2 and 4.
     assert_eq!(
         std::fs::read_dir(small.join("runs")).unwrap().count(),
-        2 + 2 + 2 + 1 + 1
+        2 + 2 + 2 + 1 + 1 + 2
     );
     let scored = scored_tasks(&small);
-    assert_eq!(scored.len(), 8);
+    assert_eq!(scored.len(), 10);
     assert!(scored.iter().all(|(_, t)| *t == scored[0].1), "{scored:?}");
     assert_eq!(scored[0].1.as_array().unwrap().len(), 3);
     // The per-task file: every cell's training tasks (with groups) and test
@@ -548,10 +553,14 @@ fn experiment_q3_sweeps_share_test_tasks_and_a_killed_run_resumes_to_the_same_re
             .filter(|r| r[pc("experiment")] == exp && r[pc("split")] == split)
             .count()
     };
-    // depth: 4 cells at m = 4; grouping: 4 at m = 4; tasks: m = 2 and 4, 2 cells each.
-    for (exp, train) in [("q3-depth", 16), ("q3-grouping", 16), ("q3-tasks", 12)] {
+    // depth: 4 cells at m = 4; grouping: 4 at m = 4; tasks: m = 2 and 4, 3 cells each.
+    for (exp, train, cells) in [
+        ("q3-depth", 16, 4),
+        ("q3-grouping", 16, 4),
+        ("q3-tasks", 18, 6),
+    ] {
         assert_eq!(per_count(exp, "train"), train, "{exp}");
-        assert_eq!(per_count(exp, "test"), 4 * 3, "{exp}");
+        assert_eq!(per_count(exp, "test"), cells * 3, "{exp}");
     }
     for r in &per[1..] {
         assert!(r[pc("return")].parse::<f64>().unwrap().is_finite());
@@ -564,9 +573,14 @@ fn experiment_q3_sweeps_share_test_tasks_and_a_killed_run_resumes_to_the_same_re
         if r[pc("split")] == "train" && grouped {
             assert!(r[pc("group")].parse::<usize>().is_ok(), "{r:?}");
         }
-        // Every cell here has trails: train and test rows name the group that
-        // served the task (a test task's: the classifier's choice), below K.
+        // Every cell with trails (all but the LSTM's) names in train and test
+        // rows the group that served the task (a test task's: the
+        // classifier's choice), below K; the LSTM, one policy, names none.
         let k: usize = r[pc("k")].parse().unwrap();
+        if r[pc("method")] == "lstm" {
+            assert_eq!((k, r[pc("group")].as_str()), (1, ""), "{r:?}");
+            continue;
+        }
         assert!(
             r[pc("group")].parse::<usize>().is_ok_and(|g| g < k),
             "the group of a {} task: {r:?}",

@@ -39,7 +39,7 @@ pub enum Sweep {
     Depth,
     /// MAPLE-P/R against NoGrouping-P/R at the base N and m.
     Grouping,
-    /// m over --task-counts, MAPLE-P and MAPLE-R.
+    /// m over --task-counts, MAPLE-P, MAPLE-R and the LSTM.
     Tasks,
 }
 
@@ -54,6 +54,9 @@ impl Sweep {
 }
 
 const MAPLE: [Method; 2] = [Method::MapleP, Method::MapleR];
+/// The paper's claim on m is "more tasks help MAPLE and the LSTM", and that
+/// the order LSTM < MAPLE-R < MAPLE-P stays as m varies: both need the LSTM.
+const TASKS: [Method; 3] = [Method::MapleP, Method::MapleR, Method::Lstm];
 const GROUPING: [Method; 4] = [
     Method::MapleP,
     Method::MapleR,
@@ -112,7 +115,7 @@ pub(super) fn run(a: Q3Args) -> anyhow::Result<ExitCode> {
                                 train_tasks: m,
                                 ..base.clone()
                             },
-                            &MAPLE,
+                            &TASKS,
                         );
                     }
                 }
@@ -163,8 +166,9 @@ pub(super) fn run(a: Q3Args) -> anyhow::Result<ExitCode> {
         let train = |d: &CellData| Some(d.train_return);
         let test_of = |d: &CellData| d.test.as_ref().map(|t| t.mean_return);
         let is = |m: Method| move |r: &CellResult| r.cell.cfg.method == m;
-        let (p, r) = (is(Method::MapleP), is(Method::MapleR));
-        let methods: [report::SweepMethod<'_>; 2] = [("maple-p", &p), ("maple-r", &r)];
+        let (p, r, l) = (is(Method::MapleP), is(Method::MapleR), is(Method::Lstm));
+        let maple: [report::SweepMethod<'_>; 2] = [("maple-p", &p), ("maple-r", &r)];
+        let tasks: [report::SweepMethod<'_>; 3] = [("maple-p", &p), ("maple-r", &r), ("lstm", &l)];
         let values: [report::SweepValue<'_>; 2] = [("train", &train), ("test", &test_of)];
         let y = "mean return (mean ± std over seeds)";
         match sweep {
@@ -177,7 +181,7 @@ pub(super) fn run(a: Q3Args) -> anyhow::Result<ExitCode> {
                 y,
                 &mine,
                 |r| r.cell.cfg.depth as f64,
-                &methods,
+                &maple,
                 &values,
             )
             .save(&c.out.join("q3_depth"))?,
@@ -190,7 +194,7 @@ pub(super) fn run(a: Q3Args) -> anyhow::Result<ExitCode> {
                 y,
                 &mine,
                 |r| r.cell.cfg.train_tasks as f64,
-                &methods,
+                &tasks,
                 &values,
             )
             .save(&c.out.join("q3_tasks"))?,
