@@ -25,7 +25,7 @@ pub struct Q3Args {
     /// N values of the depth sweep (MAPLE-P/R, at the base m).
     #[arg(long, value_delimiter = ',', default_value = "1,2,4,8")]
     depths: Vec<u64>,
-    /// m values of the training-task sweep (MAPLE-P/R, at the base N).
+    /// m values of the training-task sweep (MAPLE-P/R and the LSTM, at the base N).
     #[arg(long, value_delimiter = ',', default_value = "5,10,20,40")]
     task_counts: Vec<usize>,
     #[command(flatten)]
