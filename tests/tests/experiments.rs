@@ -1280,25 +1280,30 @@ fn maple_finetune_logs_every_iteration_from_the_warm_start_on_each_task() {
 #[test]
 fn a_trpo_meta_policy_keeps_its_trained_sigma_for_fine_tuning() {
     let tmp = temp_dir();
-    let run_dir = tmp.path().join("run");
     let cfg = config(tmp.path());
-    maple_ok(&[
-        "train",
-        "--env",
-        "PointGoal-v0",
-        "--method",
-        "maple-p",
-        "--optimizer",
-        "trpo",
-        "--train-tasks",
-        "4",
-        "--iterations",
-        "3",
-        "--config",
-        &cfg,
-        "--out",
-        run_dir.to_str().unwrap(),
-    ]);
+    // MAPLE-P on 4 PointGoal tasks with `optimizer`, into `tmp/<optimizer>`.
+    let train = |optimizer: &str, iterations: &str| {
+        let dir = tmp.path().join(optimizer);
+        maple_ok(&[
+            "train",
+            "--env",
+            "PointGoal-v0",
+            "--method",
+            "maple-p",
+            "--optimizer",
+            optimizer,
+            "--train-tasks",
+            "4",
+            "--iterations",
+            iterations,
+            "--config",
+            &cfg,
+            "--out",
+            dir.to_str().unwrap(),
+        ]);
+        dir
+    };
+    let run_dir = train("trpo", "3");
     // The last `policy/std` each group search logged.
     let mut last_std = std::collections::BTreeMap::new();
     for line in read(&run_dir.join("log.jsonl")).lines() {
@@ -1341,24 +1346,7 @@ fn a_trpo_meta_policy_keeps_its_trained_sigma_for_fine_tuning() {
     };
     let stderr = finetune(&run_dir);
     assert!(!stderr.contains("no trained exploration"), "{stderr}");
-    let cmaes_dir = tmp.path().join("cmaes");
-    maple_ok(&[
-        "train",
-        "--env",
-        "PointGoal-v0",
-        "--method",
-        "maple-p",
-        "--optimizer",
-        "cmaes",
-        "--train-tasks",
-        "4",
-        "--iterations",
-        "2",
-        "--config",
-        &cfg,
-        "--out",
-        cmaes_dir.to_str().unwrap(),
-    ]);
+    let cmaes_dir = train("cmaes", "2");
     assert!(
         payload(&cmaes_dir.join("meta_policy.json"))["policies"][0]
             .get("log_std")
