@@ -8,6 +8,7 @@
 # Usage: scripts/paper_campaign.sh [STEP...]   (default: every step, in the order below)
 #   MAPLE_CAMPAIGN_BIN  folder of the fixed build (maple, plugins, libmujoco) [target/release]
 #   MAPLE_CAMPAIGN_RUNS where the cells go [runs/paper-scale]
+#   MAPLE_CAMPAIGN_STATE where finished and interrupted cells are kept [docs/results/paper-scale/state]
 #
 # A machine's cells do not outlive it, so every finished cell is also kept, without what a rerun does
 # not read back, under docs/results/paper-scale/state/<experiment>/ (committed): its checkpoint is
@@ -15,6 +16,10 @@
 # packed, snapshots.tar.xz, and unpacked on restore); its meta-policy stays (Q4 fine-tunes from it).
 # Before a step runs, kept cells missing from $RUNS are restored, so `maple experiment` reads them back
 # as finished instead of training them again. `scripts/paper_campaign.sh keep` keeps what is finished now.
+# `scripts/paper_campaign.sh stop` ends a session's campaign: it kills the running cell (as kill -9 would:
+# the cell resumes exactly from its checkpoint), keeps what is finished, and keeps the interrupted cell
+# whole, packed (state/<experiment>/inflight/<cell>.tar.xz), so the next machine resumes it instead of
+# training it from its start.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 BIN=${MAPLE_CAMPAIGN_BIN:-target/release}
@@ -24,7 +29,7 @@ CFG=$DOCS/campaign.toml
 TEST="--test-tasks 20 --test-seed 1000"
 mkdir -p "$RUNS"
 log() { echo "$(date -u +%FT%TZ) $*" | tee -a "$RUNS/campaign.log"; }
-STATE=$DOCS/state
+STATE=${MAPLE_CAMPAIGN_STATE:-$DOCS/state}
 
 # Keep every finished cell of $RUNS (summary.json written) in $STATE, with the experiment's marker.
 keep() {
@@ -58,13 +63,48 @@ keep() {
         fi
       fi
       tar -C "$cell" -cf - "${ex[@]}" . | tar -C "$dst" -xf -
+      rm -f "$STATE/$name/inflight/$(basename "$cell").tar.xz"
     done
     [ -d "$STATE/$name" ] && cp "$out/.maple-output.json" "$STATE/$name/"
   done
   return 0
 }
 
-# Copy kept cells that $RUNS lacks back into it (a cell folder that exists is left as it is).
+# Kill the campaign (the script, then the cell it runs), keep what is finished, and pack every
+# interrupted cell (a checkpoint, no summary.json) whole but for its lock into
+# state/<experiment>/inflight/ (a running cell's files would be packed mid-write, hence the kill).
+stop() {
+  local pid
+  for pid in $(pgrep -f "paper_campaign.sh" | grep -vx "$$"); do kill -KILL "$pid" 2>/dev/null || true; done
+  pkill -KILL -f "$BIN/maple experiment" 2>/dev/null || true
+  sleep 1
+  keep
+  pack
+}
+
+# Pack every interrupted cell of $RUNS (see stop); refused while a cell of this build runs.
+pack() {
+  if pgrep -f "$BIN/maple experiment" > /dev/null; then
+    echo "a cell of $BIN is running: stop the campaign first" >&2
+    return 1
+  fi
+  local out name cell
+  for out in "$RUNS"/*/; do
+    name=$(basename "$out")
+    for cell in "$out"runs/*/; do
+      [ -f "$cell/checkpoint.json" ] && [ ! -f "$cell/summary.json" ] || continue
+      mkdir -p "$STATE/$name/inflight"
+      tar -C "$out/runs" -cf - --exclude=.lock --exclude='*.tmp' "$(basename "$cell")" \
+        | xz -T2 -6 > "$STATE/$name/inflight/$(basename "$cell").tar.xz.tmp"
+      mv "$STATE/$name/inflight/$(basename "$cell").tar.xz.tmp" "$STATE/$name/inflight/$(basename "$cell").tar.xz"
+      log "kept interrupted cell $name/$(basename "$cell") ($(du -h "$STATE/$name/inflight/$(basename "$cell").tar.xz" | cut -f1))"
+    done
+  done
+  return 0
+}
+
+# Copy kept cells that $RUNS lacks back into it (a cell folder that exists is left as it is); an
+# interrupted cell kept by `stop` is unpacked where no finished copy of it is kept.
 restore() {
   local kept name cell
   for kept in "$STATE"/*/; do
@@ -80,6 +120,13 @@ restore() {
       if [ -f "$run/snapshots.tar.xz" ]; then
         xz -dc "$run/snapshots.tar.xz" | tar -C "$run" -xf - && rm "$run/snapshots.tar.xz"
       fi
+    done
+    local pack
+    for pack in "$kept"inflight/*.tar.xz; do
+      [ -f "$pack" ] || continue
+      cell=$(basename "$pack" .tar.xz)
+      [ -d "$RUNS/$name/runs/$cell" ] || [ -d "$kept/runs/$cell" ] && continue
+      xz -dc "$pack" | tar -C "$RUNS/$name/runs" -xf -
     done
   done
   return 0
@@ -174,6 +221,9 @@ step() {
     dfo-sw) dfo_step Swimmer-v5 cmaes 1 && dfo_step Swimmer-v5 racos 1 ;;
     dfo-hc) dfo_step HalfCheetah-v5 cmaes 1 && dfo_step HalfCheetah-v5 racos 1 ;;
     keep) keep ;;
+    restore) ;;
+    stop) stop ;;
+    pack) pack ;;
     *) echo "unknown step $1" >&2; return 2 ;;
   esac
 }
