@@ -76,7 +76,7 @@ keep() {
 stop() {
   local pid
   for pid in $(pgrep -f "paper_campaign.sh" | grep -vx "$$"); do kill -KILL "$pid" 2>/dev/null || true; done
-  pkill -KILL -f "$BIN/maple experiment" 2>/dev/null || true
+  pkill -KILL -f "$BIN/(tasks-lstm/)?maple experiment" 2>/dev/null || true
   sleep 1
   keep
   pack
@@ -84,7 +84,7 @@ stop() {
 
 # Pack every interrupted cell of $RUNS (see stop); refused while a cell of this build runs.
 pack() {
-  if pgrep -f "$BIN/maple experiment" > /dev/null; then
+  if pgrep -f "$BIN/(tasks-lstm/)?maple experiment" > /dev/null; then
     echo "a cell of $BIN is running: stop the campaign first" >&2
     return 1
   fi
@@ -199,6 +199,13 @@ claims() {
   fi
 }
 
+# The task sweeps' build: refused when it is missing (state/BUILD says how to make it).
+tasks_bin() {
+  [ -x "$BIN/tasks-lstm/maple" ] && return 0
+  echo "no $BIN/tasks-lstm/maple: build the fixed build with state/tasks_lstm.patch (state/BUILD)" >&2
+  return 1
+}
+
 step() {
   case $1 in
     claims) claims ;;
@@ -213,8 +220,10 @@ step() {
     # q3.csv holds the sweeps of the command that wrote it, so each step names the sweeps already
     # run too (their cells are read back): a depth-only q3 would drop the grouping rows.
     hcdepth) exp q3 HalfCheetah-v5 trpo 1,2,3 --sweeps grouping,depth --depths 1,2,4,8 ;;
-    hctasks) exp q3 HalfCheetah-v5 trpo 1,2,3 --sweeps grouping,depth,tasks --depths 1,2,4,8 --task-counts 5,10,20,40 ;;
-    hctasks200) SUFFIX=-t200 exp q3 HalfCheetah-v5 trpo 1,2,3 --sweeps tasks --task-counts 5,10,20,40 --iterations 200 ;;
+    # The task sweeps run on the fixed build plus state/tasks_lstm.patch (q3's task sweep trains the
+    # LSTM at each m too; nothing else changes: state/BUILD), in $BIN/tasks-lstm/.
+    hctasks) tasks_bin && BIN=$BIN/tasks-lstm exp q3 HalfCheetah-v5 trpo 1,2,3 --sweeps grouping,depth,tasks --depths 1,2,4,8 --task-counts 5,10,20,40 ;;
+    hctasks200) tasks_bin && BIN=$BIN/tasks-lstm SUFFIX=-t200 exp q3 HalfCheetah-v5 trpo 1,2,3 --sweeps tasks --task-counts 5,10,20,40 --iterations 200 ;;
     ant1) exp q2 Ant-v5 trpo 1 --snapshot-every 10 && exp q1 Ant-v5 trpo 1 ;;
     hum1) exp q2 Humanoid-v5 trpo 1 --snapshot-every 10 && exp q1 Humanoid-v5 trpo 1 ;;
     hst1) exp q2 HumanoidStandup-v5 trpo 1 --snapshot-every 10 && exp q1 HumanoidStandup-v5 trpo 1 ;;
