@@ -10,9 +10,10 @@ rustc 1.95.0 (59807616e 2026-04-14)
 #
 # The task sweeps (steps hctasks, hctasks200) run on this build plus tasks_lstm.patch (beside this
 # file: q3's task sweep trains the LSTM at each m, as main does from fda812e on; only
-# cli/src/experiment/mod.rs changes, no training code, no plugin): `git worktree add DIR <commit>`,
-# `git -C DIR apply tasks_lstm.patch`, `cargo build --release -p maple-cli` there, copy its maple to
-# <the build's folder>/tasks-lstm/ with the COMMIT line below, and symlink libmaple_env_mujoco.so and
-# libmaple_env_toy.so from the folder above (the symlinks resolve to the plugin the cells recorded).
+# cli/src/experiment/mod.rs changes, no training code, no plugin),
+# built in the worktree /work/tasks-build (its sum depends on that path) into <the build's
+# folder>/tasks-lstm/, with symlinks to the build's plugins (they resolve to the plugin the cells
+# recorded). `scripts/campaign_build.sh [BIN]` (from session 16 on) makes both binaries on a new
+# machine and checks every sum in this file.
 # tasks-lstm/COMMIT: 4bc7f69a4e2c95fdb733d14bf5655d69ce14f93e + docs/results/paper-scale/state/tasks_lstm.patch
 01b5839c3df616c19a1f2c9372a3588dc26ac50d7a81b6a1b7ec53259466f6ad  tasks-lstm/maple
