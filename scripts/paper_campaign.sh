@@ -94,6 +94,8 @@ pack() {
     for cell in "$out"runs/*/; do
       [ -f "$cell/checkpoint.json" ] && [ ! -f "$cell/summary.json" ] || continue
       mkdir -p "$STATE/$name/inflight"
+      # The experiment's marker too: this may be the folder's first cell.
+      [ -f "$out/.maple-output.json" ] && cp "$out/.maple-output.json" "$STATE/$name/"
       tar -C "$out/runs" -cf - --exclude=.lock --exclude='*.tmp' "$(basename "$cell")" \
         | xz -T2 -6 > "$STATE/$name/inflight/$(basename "$cell").tar.xz.tmp"
       mv "$STATE/$name/inflight/$(basename "$cell").tar.xz.tmp" "$STATE/$name/inflight/$(basename "$cell").tar.xz"
@@ -111,8 +113,11 @@ restore() {
     [ -d "$kept" ] || continue
     name=$(basename "$kept")
     mkdir -p "$RUNS/$name/runs"
-    [ -f "$RUNS/$name/.maple-output.json" ] || cp "$kept/.maple-output.json" "$RUNS/$name/"
+    if [ ! -f "$RUNS/$name/.maple-output.json" ] && [ -f "$kept/.maple-output.json" ]; then
+      cp "$kept/.maple-output.json" "$RUNS/$name/"
+    fi
     for cell in "$kept"runs/*/; do
+      [ -d "$cell" ] || continue
       local run=$RUNS/$name/runs/$(basename "$cell")
       [ -d "$run" ] && continue
       cp -a "$cell" "$RUNS/$name/runs/"
