@@ -25,14 +25,17 @@ if [ -n "$(git status --porcelain --untracked-files=no)" ]; then
 fi
 # BUILD's sums, read before the checkout (the fixed commit's BUILD predates them).
 sums=$(mktemp)
-trap 'rm -f "$sums"' EXIT
+trap 'rm -f "$sums" "$sums.patch"' EXIT
 grep -E '^[0-9a-f]{64}  ' "$STATE/BUILD" > "$sums"
 cp "$STATE/tasks_lstm.patch" "$sums.patch"
 back=$(git symbolic-ref --short -q HEAD || git rev-parse HEAD)
-# Whether BIN already holds FILE... with BUILD's sums.
-has() { (cd "$BIN" 2>/dev/null && for f in "$@"; do grep -F "  $f" "$sums"; done | sha256sum -c --quiet --status -); }
+# check NAME FILE: FILE has the sum BUILD records for NAME.
+check() {
+  local want; want=$(awk -v n="$1" '$2 == n { print $1 }' "$sums")
+  [ -n "$want" ] && [ "$(sha256sum < "$2" | cut -d' ' -f1)" = "$want" ]
+}
 
-if has maple libmaple_env_mujoco.so; then
+if check maple "$BIN/maple" 2>/dev/null && check libmaple_env_mujoco.so "$BIN/libmaple_env_mujoco.so" 2>/dev/null; then
   echo "campaign_build: $BIN already holds the fixed build"
 else
   scripts/setup_mujoco.sh
@@ -41,6 +44,12 @@ else
   cargo build --release --workspace && build_ok=1
   git checkout -q "$back"
   [ $build_ok = 1 ] || { echo "campaign_build: cargo build of $COMMIT failed" >&2; exit 1; }
+  for f in maple libmaple_env_mujoco.so; do
+    check "$f" "target/release/$f" || {
+      echo "campaign_build: target/release/$f differs from state/BUILD's sum: not the campaign's build (kept cells would be refused); nothing copied" >&2
+      exit 1
+    }
+  done
   mkdir -p "$BIN/lib"
   cp target/release/maple target/release/libmaple_env_mujoco.so target/release/libmaple_env_toy.so "$BIN/"
   cp -a third_party/mujoco/lib/libmujoco.so* "$BIN/"
@@ -49,30 +58,23 @@ else
 fi
 
 # The task sweeps' binary: maple only (the plugins are the build's, symlinked).
-if has tasks-lstm/maple; then
+if check tasks-lstm/maple "$BIN/tasks-lstm/maple" 2>/dev/null; then
   echo "campaign_build: $BIN/tasks-lstm already holds the task sweeps' binary"
 else
-if [ ! -d "$TASKS_SRC" ]; then
-  git worktree add -q --detach "$TASKS_SRC" "$COMMIT"
+  [ -d "$TASKS_SRC" ] || git worktree add -q --detach "$TASKS_SRC" "$COMMIT"
+  git -C "$TASKS_SRC" checkout -q --detach "$COMMIT"
+  git -C "$TASKS_SRC" checkout -q -- .
+  git -C "$TASKS_SRC" apply "$sums.patch"
+  (cd "$TASKS_SRC" && CARGO_TARGET_DIR=$TASKS_TARGET cargo build --release -p maple-cli)
+  check tasks-lstm/maple "$TASKS_TARGET/release/maple" || {
+    echo "campaign_build: $TASKS_TARGET/release/maple differs from state/BUILD's sum; nothing copied" >&2
+    exit 1
+  }
+  mkdir -p "$BIN/tasks-lstm"
+  cp "$TASKS_TARGET/release/maple" "$BIN/tasks-lstm/"
+  ln -sf ../libmaple_env_mujoco.so "$BIN/tasks-lstm/libmaple_env_mujoco.so"
+  ln -sf ../libmaple_env_toy.so "$BIN/tasks-lstm/libmaple_env_toy.so"
+  echo "$COMMIT + docs/results/paper-scale/state/tasks_lstm.patch" > "$BIN/tasks-lstm/COMMIT"
 fi
-git -C "$TASKS_SRC" checkout -q --detach "$COMMIT"
-git -C "$TASKS_SRC" checkout -q -- .
-git -C "$TASKS_SRC" apply "$sums.patch"
-(cd "$TASKS_SRC" && CARGO_TARGET_DIR=$TASKS_TARGET cargo build --release -p maple-cli)
-mkdir -p "$BIN/tasks-lstm"
-cp "$TASKS_TARGET/release/maple" "$BIN/tasks-lstm/"
-ln -sf ../libmaple_env_mujoco.so "$BIN/tasks-lstm/libmaple_env_mujoco.so"
-ln -sf ../libmaple_env_toy.so "$BIN/tasks-lstm/libmaple_env_toy.so"
-echo "$COMMIT + docs/results/paper-scale/state/tasks_lstm.patch" > "$BIN/tasks-lstm/COMMIT"
-fi
-rm -f "$sums.patch"
-
-# The sums BUILD records, against the files just made.
-(cd "$BIN" && sha256sum maple libmaple_env_mujoco.so tasks-lstm/maple) | tee /dev/stderr | sort > "$sums.got"
-sort "$sums" | diff - "$sums.got" > /dev/null || {
-  echo "campaign_build: the sums differ from $STATE/BUILD: not the campaign's build (kept cells will be refused)" >&2
-  rm -f "$sums.got"
-  exit 1
-}
-rm -f "$sums.got"
-echo "campaign_build: $BIN holds the campaign's build ($COMMIT), sums as in BUILD"
+(cd "$BIN" && sha256sum maple libmaple_env_mujoco.so tasks-lstm/maple)
+echo "campaign_build: $BIN holds the campaign's build ($COMMIT), sums as in state/BUILD"
