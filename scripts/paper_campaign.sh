@@ -88,18 +88,19 @@ pack() {
     echo "a cell of $BIN is running: stop the campaign first" >&2
     return 1
   fi
-  local out name cell
+  local out name cell dst
   for out in "$RUNS"/*/; do
     name=$(basename "$out")
     for cell in "$out"runs/*/; do
       [ -f "$cell/checkpoint.json" ] && [ ! -f "$cell/summary.json" ] || continue
+      cell=$(basename "$cell")
+      dst=$STATE/$name/inflight/$cell.tar.xz
       mkdir -p "$STATE/$name/inflight"
       # The experiment's marker too: this may be the folder's first cell.
       [ -f "$out/.maple-output.json" ] && cp "$out/.maple-output.json" "$STATE/$name/"
-      tar -C "$out/runs" -cf - --exclude=.lock --exclude='*.tmp' "$(basename "$cell")" \
-        | xz -T2 -6 > "$STATE/$name/inflight/$(basename "$cell").tar.xz.tmp"
-      mv "$STATE/$name/inflight/$(basename "$cell").tar.xz.tmp" "$STATE/$name/inflight/$(basename "$cell").tar.xz"
-      log "kept interrupted cell $name/$(basename "$cell") ($(du -h "$STATE/$name/inflight/$(basename "$cell").tar.xz" | cut -f1))"
+      tar -C "$out/runs" -cf - --exclude=.lock --exclude='*.tmp' "$cell" | xz -T2 -6 > "$dst.tmp"
+      mv "$dst.tmp" "$dst"
+      log "kept interrupted cell $name/$cell ($(du -h "$dst" | cut -f1))"
     done
   done
   return 0
